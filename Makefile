@@ -1,0 +1,47 @@
+# hoijax: every step a newcomer needs. `make setup` is idempotent.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STYLE ?= jump
+OBJ ?= largetable
+export HOIJAX_DATA ?= $(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external)
+export MUJOCO_GL ?= egl
+
+.PHONY: setup test lint bench gpu-wheels describe fit-skeleton
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+
+$(VENV)/.installed: $(BIN)/python pyproject.toml
+	$(BIN)/pip install -q -e ".[dev]"
+	@touch $@
+
+setup: $(VENV)/.installed
+
+test: setup
+	$(BIN)/python -m pytest tests
+
+lint: setup
+	$(BIN)/ruff check hoijax tests experiments
+
+bench: setup
+	$(BIN)/python experiments/bench_env.py --platform cpu --batch 1 4 16
+
+describe: setup
+	$(BIN)/hoijax describe --object $(OBJ)
+
+fit-skeleton: setup
+	$(BIN)/python experiments/fit_skeleton.py
+
+# Python 3.12 manylinux wheels that a bare CUDA image with JAX and Flax lacks, for offline installs.
+# (MJX's Warp backend is left out: the warp-lang wheel is 149 MB, over the device tool's 64 MiB carry.)
+GPU_WHEELS := mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 \
+	trimesh==5.2.5 mcap==1.6.0 mannequin-x==0.3.0 nanomanifold==0.8.0 glfw==2.11.1 pyopengl==4.0.0 \
+	ml-collections==1.1.0 jaxopt==0.8.5 tensorboardx==2.6.5
+gpu-wheels:
+	mkdir -p .whl
+	$(PY) -m pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+	  --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
+	  --platform manylinux_2_34_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
+	  -d .whl $(GPU_WHEELS)

@@ -1,0 +1,79 @@
+"""Contact extraction from MJX data: per-body flags and normal forces, hand-object contact.
+
+A contact counts as active when its distance is below zero (penetration) or it carries force.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+
+from hoijax.assets.scene import OBJECT_BODY
+from hoijax.body import names
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactIndex:
+    """Static lookup tables resolved once from the MjModel."""
+
+    geom_body: np.ndarray  # (ngeom,) index into names.BODY_NAMES, -1 floor/world, -2 object
+    hand_mask: np.ndarray  # (52,) bool: wrist + finger bodies
+    nbody: int = names.NUM_BODIES
+
+    @staticmethod
+    def from_model(m: mujoco.MjModel) -> ContactIndex:
+        hum = {m.body(n).id: i for i, n in enumerate(names.BODY_NAMES)}
+        obj = m.body(OBJECT_BODY).id if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY) >= 0 else -99
+        gb = np.array([hum.get(int(b), -2 if int(b) == obj else -1) for b in m.geom_bodyid])
+        hands = set(names.HAND_BODIES["L"] + names.HAND_BODIES["R"])
+        return ContactIndex(gb, np.array([n in hands for n in names.BODY_NAMES]))
+
+
+def _contact(d):
+    return d._impl.contact
+
+
+def contact_normal_forces(d) -> jax.Array:
+    """(ncon,) normal force per contact row (pyramidal cone: sum of the pyramid edge forces)."""
+    c = _contact(d)
+    efc = d._impl.efc_force
+    if c.dist.shape[0] == 0:
+        return jp.zeros((0,))
+    n_edges = 2 * (c.dim - 1)  # condim 3 -> 4 rows
+    max_rows = int(np.max(np.asarray(n_edges))) if np.asarray(n_edges).size else 0
+    rows = c.efc_address[:, None] + jp.arange(max_rows)[None]
+    valid = (c.efc_address[:, None] >= 0) & (jp.arange(max_rows)[None] < n_edges[:, None])
+    f = jp.where(valid, efc[jp.clip(rows, 0, efc.shape[0] - 1)], 0.0)
+    return f.sum(-1)
+
+
+def body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
+    """Per-body contact flags (52,) and normal force (52,), and hand-object contact flags.
+
+    Returns dict with: body_flags, body_force, object_contact (bool: any humanoid-object contact),
+    hand_object (2,) bool for left/right hand, object_floor (bool).
+    """
+    c = _contact(d)
+    if c.dist.shape[0] == 0:
+        z = jp.zeros(idx.nbody)
+        return dict(body_flags=z > 0, body_force=z, object_contact=jp.array(False),
+                    hand_object=jp.zeros(2, bool), object_floor=jp.array(False))
+    force = contact_normal_forces(d)
+    active = (c.dist < 0.0) | (force > 1e-6)
+    gb = jp.asarray(idx.geom_body)[c.geom]  # (ncon, 2)
+    seg = lambda v, b: jax.ops.segment_sum(v, jp.where(b >= 0, b, idx.nbody), idx.nbody + 1)[:-1]
+    flags = (seg(active.astype(jp.float32), gb[:, 0]) + seg(active.astype(jp.float32), gb[:, 1])) > 0
+    bforce = seg(force * active, gb[:, 0]) + seg(force * active, gb[:, 1])
+    is_obj = (gb == -2)
+    hum_obj = active & (is_obj[:, 0] | is_obj[:, 1]) & ((gb[:, 0] >= 0) | (gb[:, 1] >= 0))
+    hum_body = jp.where(gb[:, 0] >= 0, gb[:, 0], gb[:, 1])
+    left = jp.isin(hum_body, jp.array([names.BODY_INDEX[b] for b in names.HAND_BODIES["L"]]))
+    right = jp.isin(hum_body, jp.array([names.BODY_INDEX[b] for b in names.HAND_BODIES["R"]]))
+    obj_floor = active & (is_obj[:, 0] | is_obj[:, 1]) & ((gb[:, 0] == -1) | (gb[:, 1] == -1))
+    return dict(body_flags=flags, body_force=bforce, object_contact=hum_obj.any(),
+                hand_object=jp.stack([(hum_obj & left).any(), (hum_obj & right).any()]),
+                object_floor=obj_floor.any())

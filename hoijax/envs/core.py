@@ -1,0 +1,190 @@
+"""The MJX environment core: State pytree, PD-target actions, physics substeps, NaN guard.
+
+An env is unbatched (`reset(rng) -> State`, `step(state, action) -> State`); batch it with
+jax.vmap at the edge. Tasks (imitation, composer) subclass `HumanoidEnv` and override the pure
+hooks `observation`, `reward_terms` and `termination`; the core's own task is "stay upright".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from hoijax.assets.humanoid import actuated_bodies
+from hoijax.assets.scene import OBJECT_BODY, SceneConfig, build_model
+from hoijax.body import names
+from hoijax.envs.contacts import ContactIndex, body_contacts
+
+
+@struct.dataclass
+class State:
+    """Environment state (mujoco_playground's six fields)."""
+
+    data: mjx.Data
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    metrics: dict[str, jax.Array]
+    info: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    object_name: str | None = "largetable"
+    scene: SceneConfig = SceneConfig()
+    episode_length: int = 300  # control steps (10 s at 30 Hz), the paper's episode
+    min_root_height: float = 0.3  # m: below this the humanoid has fallen
+    max_qvel: float = 1e3  # divergence guard: |qvel| above this counts as blown up
+    object_pos: tuple[float, float, float] = (0.8, 0.0, 0.0)  # object placed in front, on the floor
+
+
+def pd_action_map(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """PD target = offset + scale * action (PHC): offset = range midpoint, scale = half range."""
+    rng = m.actuator_trnid[:, 0]
+    lo, hi = m.jnt_range[rng, 0], m.jnt_range[rng, 1]
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def standing_height(m: mujoco.MjModel) -> float:
+    """Pelvis height that puts the lowest humanoid geom point on z = 0 in the rest pose."""
+    d = mujoco.MjData(m)
+    d.qpos[2] = 0.0
+    mujoco.mj_forward(m, d)
+    lowest = 0.0
+    for g in range(m.ngeom):
+        b = m.geom_bodyid[g]
+        if b == 0 or m.body(b).name == OBJECT_BODY:
+            continue
+        lowest = min(lowest, _geom_bottom(m, d, g))
+    return -lowest
+
+
+def _geom_bottom(m, d, g) -> float:
+    t, size, pos, mat = m.geom_type[g], m.geom_size[g], d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
+    if t == mujoco.mjtGeom.mjGEOM_BOX:
+        return float(pos[2] - np.abs(mat[2]) @ size)
+    if t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return float(pos[2] - abs(mat[2, 2]) * size[1] - size[0])
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return float(pos[2] - size[0])
+    if t == mujoco.mjtGeom.mjGEOM_MESH:
+        return float(pos[2] - m.geom_rbound[g])
+    return float(pos[2])
+
+
+def object_floor_height(m: mujoco.MjModel) -> float:
+    """Object-body height that rests its lowest hull vertex on z = 0 (identity orientation)."""
+    lowest = np.inf
+    for mid in range(m.nmesh):
+        v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+        verts = m.mesh_vert[v0:v0 + nv]
+        g = int(np.nonzero((m.geom_type == mujoco.mjtGeom.mjGEOM_MESH) & (m.geom_dataid == mid))[0][0])
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, m.geom_quat[g])
+        lowest = min(lowest, float((verts @ mat.reshape(3, 3).T + m.geom_pos[g])[:, 2].min()))
+    return -lowest
+
+
+class HumanoidEnv:
+    """Humanoid (+ one free object) in MJX; actions are normalised PD targets in [-1, 1]."""
+
+    def __init__(self, config: EnvConfig | None = None, mj_model: mujoco.MjModel | None = None):
+        self.config = config or EnvConfig()
+        self.mj_model = mj_model or build_model(self.config.object_name, self.config.scene)
+        self.mjx_model = mjx.put_model(self.mj_model)
+        self.n_substeps = self.config.scene.n_substeps
+        m = self.mj_model
+        self.has_object = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY) >= 0
+        off, scale = pd_action_map(m)
+        self._act_offset, self._act_scale = jp.asarray(off), jp.asarray(scale)
+        self.contact_index = ContactIndex.from_model(m)
+        self.body_ids = np.array([m.body(n).id for n in names.BODY_NAMES])
+        self.actuated = actuated_bodies(self.config.scene.humanoid)
+        q0 = np.zeros(m.nq)
+        q0[2] = standing_height(m) + 0.002
+        q0[3] = 1.0
+        if self.has_object:
+            adr = m.jnt_qposadr[m.body(OBJECT_BODY).jntadr[0]]
+            q0[adr:adr + 3] = np.asarray(self.config.object_pos) + [0, 0, object_floor_height(m)]
+            q0[adr + 3] = 1.0
+        self.init_qpos = jp.asarray(q0)
+
+    # -- sizes -----------------------------------------------------------------------------
+    @property
+    def action_size(self) -> int:
+        return self.mj_model.nu
+
+    @property
+    def observation_size(self) -> int:
+        return int(jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs.shape[-1])
+
+    @property
+    def dt(self) -> float:
+        return self.config.scene.ctrl_dt
+
+    # -- pure hooks --------------------------------------------------------------------------
+    def observation(self, data: mjx.Data, info: dict) -> jax.Array:
+        """Self state: root height, body positions/velocities relative to the root (heading-free)."""
+        xpos = data.xpos[self.body_ids]
+        root = xpos[0]
+        rel = (xpos - root).reshape(-1)
+        return jp.concatenate([root[2:3], rel, data.qvel[:6], data.qpos[7:7 + self.action_size]])
+
+    def reward_terms(self, data: mjx.Data, action: jax.Array, info: dict) -> dict[str, jax.Array]:
+        return {"alive": jp.ones(()), "power": -jp.mean(jp.abs(data.qfrc_actuator * data.qvel)) * 1e-4}
+
+    def termination(self, data: mjx.Data, info: dict) -> jax.Array:
+        return data.xpos[self.body_ids[0], 2] < self.config.min_root_height
+
+    # -- API -----------------------------------------------------------------------------------
+    def pd_targets(self, action: jax.Array) -> jax.Array:
+        return self._act_offset + self._act_scale * jp.clip(action, -1.0, 1.0)
+
+    def reset(self, rng: jax.Array) -> State:
+        data = mjx.make_data(self.mjx_model).replace(qpos=self.init_qpos,
+                                                     ctrl=self.pd_targets(jp.zeros(self.action_size)))
+        data = mjx.forward(self.mjx_model, data)
+        info = {"rng": rng, "step": jp.zeros((), jp.int32), "contacts": body_contacts(self.contact_index, data),
+                "nan": jp.zeros((), bool)}
+        terms = self.reward_terms(data, jp.zeros(self.action_size), info)
+        metrics = {f"reward/{k}": jp.zeros(()) for k in terms}
+        return State(data, self.observation(data, info), jp.zeros(()), jp.zeros(()), metrics, info)
+
+    def physics_step(self, data: mjx.Data, ctrl: jax.Array) -> mjx.Data:
+        """n_substeps MJX steps at fixed PD targets."""
+        data = data.replace(ctrl=ctrl)
+
+        def body(d, _):
+            return mjx.step(self.mjx_model, d), None
+
+        data, _ = jax.lax.scan(body, data, None, length=self.n_substeps)
+        return data
+
+    def step(self, state: State, action: jax.Array) -> State:
+        data = self.physics_step(state.data, self.pd_targets(action))
+        bad = ~(jp.isfinite(data.qpos).all() & jp.isfinite(data.qvel).all()) | (
+            jp.abs(data.qvel).max() > self.config.max_qvel)
+        # NaN guard: keep the last finite data, end the episode
+        data = jax.tree_util.tree_map(lambda new, old: jp.where(bad, old, new), data, state.data)
+        info = {**state.info, "step": state.info["step"] + 1,
+                "contacts": body_contacts(self.contact_index, data), "nan": bad}
+        terms = self.reward_terms(data, action, info)
+        reward = sum(terms.values())
+        done = self.termination(data, info) | bad | (info["step"] >= self.config.episode_length)
+        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        return state.replace(data=data, obs=self.observation(data, info),
+                             reward=jp.where(bad, 0.0, reward), done=done.astype(jp.float32),
+                             metrics=metrics, info=info)
+
+
+def mujoco_step(m: mujoco.MjModel, d: mujoco.MjData, ctrl: np.ndarray, n_substeps: int) -> None:
+    """The same control step in plain MuJoCo (C), for fast CPU evaluation."""
+    d.ctrl[:] = ctrl
+    mujoco.mj_step(m, d, nstep=n_substeps)
