@@ -2,7 +2,7 @@
 
 Bodies and hinges follow InterMimic's order (so OMOMO's 153-vectors apply verbatim); every joint is
 three hinges x, y, z (R = Rx Ry Rz) in a frame aligned with the world at rest; position actuators
-give the PD targets with per-group gains (kp, kd) and torque limits.
+give the PD targets with per-group gains (kp on the actuator, kd as joint damping) and torque limits.
 """
 
 from __future__ import annotations
@@ -61,11 +61,15 @@ def add_humanoid(spec: mujoco.MjSpec, cfg: HumanoidConfig = HumanoidConfig(),
             if name in articulated:
                 kp, kd = names.pd_gains(name)
                 finger = name in names.FINGER_BODIES
+                # Body hinges keep their +-180 deg range (it scales the PD action) but carry no limit
+                # constraint, which could never bind and would add 63 constraint rows; finger ranges bind.
+                limited = mujoco.mjtLimited.mjLIMITED_TRUE if finger else mujoco.mjtLimited.mjLIMITED_FALSE
                 for axis, (lo, hi) in zip(names.HINGE_AXES, names.joint_range_deg(name), strict=True):
                     b.add_joint(name=f"{name}_{axis}", type=mujoco.mjtJoint.mjJNT_HINGE,
                                 axis=[float(axis == "x"), float(axis == "y"), float(axis == "z")],
-                                range=[np.deg2rad(lo), np.deg2rad(hi)], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                                armature=cfg.armature_finger if finger else cfg.armature_body)
+                                range=[np.deg2rad(lo), np.deg2rad(hi)], limited=limited,
+                                armature=cfg.armature_finger if finger else cfg.armature_body,
+                                damping=kd)
         g = geoms[i]
         vol = primitive_volume(g)
         kw = dict(name=name, contype=HUMANOID_CONTYPE, conaffinity=HUMANOID_CONAFFINITY,
@@ -86,7 +90,10 @@ def add_humanoid(spec: mujoco.MjSpec, cfg: HumanoidConfig = HumanoidConfig(),
         for axis in names.HINGE_AXES:
             a = spec.add_actuator(name=f"{name}_{axis}", target=f"{name}_{axis}",
                                   trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            a.set_to_position(kp=kp, kv=kd)
+            # PD = position actuator (kp, clipped to the torque limit) + joint damping kd. The damping
+            # lives on the joint, not in the actuator's kv: implicitfast then integrates it implicitly
+            # even when the actuator saturates (a clipped kv term made the 153-DoF body explode).
+            a.set_to_position(kp=kp, kv=0.0)
             a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             a.forcerange = [-lim, lim]
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE

@@ -72,6 +72,7 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectAsset, pos=(1.0, 0.0, 0.5)) -> No
 def build_spec(object_name: str | None = None, cfg: SceneConfig = SceneConfig(),
                obj: ObjectAsset | None = None) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
+    spec.compiler.degree = False  # every angle in hoijax is in radians
     spec.modelname = "hoijax_scene" if object_name is None else f"hoijax_{object_name}"
     _options(spec, cfg)
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720

@@ -171,8 +171,10 @@ class HumanoidEnv:
         data = self.physics_step(state.data, self.pd_targets(action))
         bad = ~(jp.isfinite(data.qpos).all() & jp.isfinite(data.qvel).all()) | (
             jp.abs(data.qvel).max() > self.config.max_qvel)
-        # NaN guard: keep the last finite data, end the episode
-        data = jax.tree_util.tree_map(lambda new, old: jp.where(bad, old, new), data, state.data)
+        # NaN guard: keep the last data (zeroing whatever in it is non-finite) and end the episode
+        data = jax.tree_util.tree_map(
+            lambda new, old: jp.where(bad, jp.nan_to_num(old, nan=0.0, posinf=0.0, neginf=0.0), new)
+            if jp.issubdtype(new.dtype, jp.floating) else jp.where(bad, old, new), data, state.data)
         info = {**state.info, "step": state.info["step"] + 1,
                 "contacts": body_contacts(self.contact_index, data), "nan": bad}
         terms = self.reward_terms(data, action, info)

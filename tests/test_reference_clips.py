@@ -1,0 +1,70 @@
+"""OMOMO_retarget_all clips replayed on hoijax's body vs MuJoCo's kinematics of the reference XML."""
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+
+from hoijax.assets.reference import reference_xml_path
+from hoijax.body import names, skeleton
+from hoijax.body.fk import forward_kinematics
+from hoijax.data.omomo import load_bundle
+from hoijax.eval.hand_contact import hand_surface_distance
+
+CLIPS = [f"sub2_largetable_00{i}" for i in range(6)]
+
+
+@pytest.fixture(scope="module")
+def clips(data_root):
+    return load_bundle(names=CLIPS)
+
+
+def _reference_positions(c):
+    m = mujoco.MjModel.from_xml_path(str(reference_xml_path()))
+    d = mujoco.MjData(m)
+    ids = [m.body(n).id for n in names.BODY_NAMES]
+    out = np.zeros((len(c["dof"]), 52, 3))
+    for t in range(len(out)):
+        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = c["root_pos"][t], c["root_quat"][t], c["dof"][t]
+        mujoco.mj_kinematics(m, d)
+        out[t] = d.xpos[ids]
+    return out
+
+
+def _ours(skel, c):
+    P, _ = jax.jit(forward_kinematics)(skel.offsets, jp.asarray(c["root_pos"], jp.float32),
+                                       jp.asarray(c["root_quat"], jp.float32),
+                                       jp.asarray(c["dof"], jp.float32))
+    return np.asarray(P, np.float64)
+
+
+def test_fitted_body_matches_reference_kinematics(clips):
+    skel = skeleton.fitted_skeleton()
+    err = np.concatenate([np.linalg.norm(_ours(skel, c) - _reference_positions(c), axis=-1)
+                          for c in clips.values()])
+    assert np.median(err, axis=0).max() < 0.01  # every one of the 52 bodies within 1 cm median
+
+
+def test_hand_contact_distance_on_fitted_body(clips, data_root):
+    mesh = trimesh.load(data_root / "objects/largetable/largetable.obj", force="mesh", process=False)
+    skel = skeleton.fitted_skeleton()
+    d = np.concatenate([hand_surface_distance(_ours(skel, c), c["body_contact"], c["object_pos"],
+                                              c["object_quat"], mesh) for c in clips.values()])
+    assert len(d) > 500
+    assert np.median(d) <= 0.015
+    assert (d < 0.03).mean() >= 0.65
+
+
+def test_loader_drops_placeholder_row_and_flags_bad_rows(data_root):
+    raw = np.load(data_root / "omomo/OMOMO_retarget_all.npz")["sub2_largetable_000"]
+    assert np.all(raw[0, 321:325] == 0)  # the placeholder row
+    c = load_bundle(names=["sub2_largetable_000"])["sub2_largetable_000"]
+    assert len(c["dof"]) == len(raw) - 1
+    from hoijax.data.omomo import parse_rows
+
+    bad = raw.copy()
+    bad[5, 100] = np.nan
+    with pytest.raises(ValueError, match="clip x: non-finite values in row 5"):
+        parse_rows("x", bad)
