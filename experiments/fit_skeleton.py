@@ -15,7 +15,7 @@ import numpy as np
 
 from hoijax.assets import geometry
 from hoijax.assets.reference import read_reference, reference_xml_path
-from hoijax.body import names, skeleton
+from hoijax.body import skeleton
 
 RIDGE, TOL = 1e-6, 0.003
 

@@ -16,7 +16,7 @@ import time
 import mujoco
 import numpy as np
 
-from hoijax.assets.scene import SceneConfig, build_model
+from hoijax.assets.scene import SceneConfig
 from hoijax.envs.core import EnvConfig, HumanoidEnv, mujoco_step
 
 

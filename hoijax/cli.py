@@ -11,7 +11,6 @@ def scene_facts(object_name: str | None, hands: str = "articulated") -> dict:
     """Facts of the compiled scene (humanoid + floor [+ object])."""
     import dataclasses
 
-    import mujoco
     import numpy as np
 
     from hoijax.assets.humanoid import HumanoidConfig

@@ -15,12 +15,10 @@ def test_fit_recovers_known_betas():
 
 def test_per_bone_correction_reaches_target():
     target = skeleton.mannequin_rest_joints(np.zeros(10)).copy()
-    target[17] += [0.0, 0.03, 0.0]  # L_Wrist moved 3 cm outward, with its fingers
     from hoijax.body import names
 
-    for i, p in enumerate(names.PARENTS):
-        if i > 17 and names.BODY_NAMES[i].startswith("L_") and i <= 32:
-            target[i] += [0.0, 0.03, 0.0]
+    moved = [names.BODY_INDEX[b] for b in names.HAND_BODIES["L"]]  # L_Wrist and its fingers
+    target[moved] += [0.0, 0.03, 0.0]  # 3 cm outward: no betas can do that to one hand
     s = skeleton.fit_skeleton(target, ridge=1e-3, tol=0.004)
     assert "L_Wrist" in s.corrected
     assert np.abs(s.rest_positions - (target - target[0])).max() < 0.01

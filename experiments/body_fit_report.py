@@ -1,0 +1,73 @@
+"""How well a body replays the OMOMO_retarget_all clips: fitted vs neutral vs the reference humanoid.
+
+    python experiments/body_fit_report.py [--clips sub2_largetable_000 ...]
+
+Per body: joint positions from our FK vs MuJoCo's kinematics of the reference XML driven by the same
+angles (median error per body). Hand contact: in frames where a hand body's contact flag is set,
+the distance of the nearest flagged hand body to the object's mesh surface (median, share < 3 cm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+import trimesh
+
+from hoijax.assets.reference import data_root, reference_xml_path
+from hoijax.body import names, skeleton
+from hoijax.body.fk import forward_kinematics
+from hoijax.data.omomo import load_bundle
+from hoijax.eval.hand_contact import hand_surface_distance
+
+
+def reference_positions(c: dict) -> np.ndarray:
+    m = mujoco.MjModel.from_xml_path(str(reference_xml_path()))
+    d = mujoco.MjData(m)
+    ids = [m.body(n).id for n in names.BODY_NAMES]
+    out = np.zeros((len(c["dof"]), 52, 3))
+    for t in range(len(out)):
+        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = c["root_pos"][t], c["root_quat"][t], c["dof"][t]
+        mujoco.mj_kinematics(m, d)
+        out[t] = d.xpos[ids]
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--clips", nargs="+", default=[f"sub2_largetable_00{i}" for i in range(6)])
+    a = p.parse_args()
+    clips = load_bundle(names=a.clips)
+    obj = a.clips[0].split("_")[1]
+    mesh = trimesh.load(data_root() / "objects" / obj / f"{obj}.obj", force="mesh", process=False)
+    fk = jax.jit(forward_kinematics)
+    refs = {k: reference_positions(c) for k, c in clips.items()}
+    bodies = {"reference": None, "fitted": skeleton.fitted_skeleton(), "neutral": skeleton.neutral_skeleton()}
+    for label, skel in bodies.items():
+        errs, dists = [], []
+        for k, c in clips.items():
+            if skel is None:
+                P = refs[k]
+            else:
+                P = np.asarray(fk(skel.offsets, jp.asarray(c["root_pos"], jp.float32),
+                                  jp.asarray(c["root_quat"], jp.float32),
+                                  jp.asarray(c["dof"], jp.float32))[0], np.float64)
+            errs.append(np.linalg.norm(P - refs[k], axis=-1))
+            dists.append(hand_surface_distance(P, c["body_contact"], c["object_pos"], c["object_quat"], mesh))
+        e, d = np.concatenate(errs), np.concatenate(dists)
+        med = np.median(e, axis=0)
+        print(json.dumps({
+            "body": label, "clips": len(clips), "contact_frames": int(len(d)),
+            "worst_body_median_err_cm": round(100 * float(med.max()), 2),
+            "worst_body": names.BODY_NAMES[int(med.argmax())],
+            "mean_body_median_err_cm": round(100 * float(med.mean()), 2),
+            "hand_contact_median_cm": round(100 * float(np.median(d)), 2),
+            "hand_contact_within_3cm_pct": round(100 * float((d < 0.03).mean()), 1)}))
+
+
+if __name__ == "__main__":
+    main()
