@@ -1,0 +1,109 @@
+"""Motion library for jit: clips padded and stacked (clips x T_max), queried at any time.
+
+`reference_at(lib, clip_id, t)` interpolates root and body poses (lerp / slerp), hinge angles,
+velocities, the object pose and contacts (nearest frame) at time t seconds; it is pure and vmaps over
+(clip_id, t). `sample_start` draws (clip, start time) for reference state initialisation.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jp
+import numpy as np
+from flax import struct
+
+from hoijax.body import rotations as rot
+from hoijax.data.clip import MotionClip, kinematics
+
+
+@struct.dataclass
+class MotionLibrary:
+    root_pos: jax.Array  # (N, T, 3)
+    root_quat: jax.Array  # (N, T, 4)
+    dof: jax.Array  # (N, T, 153)
+    dof_vel: jax.Array  # (N, T, 153)
+    body_pos: jax.Array  # (N, T, 52, 3)
+    body_quat: jax.Array  # (N, T, 52, 4)
+    body_vel: jax.Array  # (N, T, 52, 3)
+    body_angvel: jax.Array  # (N, T, 52, 3)
+    object_pos: jax.Array  # (N, T, 3) zeros for clips without an object
+    object_quat: jax.Array  # (N, T, 4)
+    object_vel: jax.Array  # (N, T, 3)
+    body_contact: jax.Array  # (N, T, 52) bool
+    object_contact: jax.Array  # (N, T) bool
+    has_object: jax.Array  # (N,) bool
+    length: jax.Array  # (N,) frames
+    weight: jax.Array  # (N,) sampling weight
+    fps: float = struct.field(pytree_node=False, default=30.0)
+    names: tuple[str, ...] = struct.field(pytree_node=False, default=())
+
+    @property
+    def num_clips(self) -> int:
+        return len(self.names)
+
+    def duration(self, clip_id) -> jax.Array:
+        return (self.length[clip_id] - 1) / self.fps
+
+
+def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibrary:
+    """Stack clips (all at one fps) into padded arrays; padding repeats each clip's last frame."""
+    if not clips:
+        raise ValueError("build_library needs at least one clip")
+    fps = {c.fps for c in clips}
+    if len(fps) != 1:
+        raise ValueError(f"clips have different fps {sorted(fps)}: resample them first")
+    T = max(c.num_frames for c in clips)
+    pad = lambda a: np.concatenate([a, np.repeat(a[-1:], T - len(a), 0)], 0)
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in MotionLibrary.__dataclass_fields__
+                                         if k not in ("fps", "names", "length", "weight", "has_object")}
+    for c in clips:
+        kin = kinematics(c, offsets)
+        dof = np.unwrap(np.asarray(c.dof), axis=0)
+        op = np.zeros((c.num_frames, 3), np.float32) if c.object_pos is None else np.asarray(c.object_pos)
+        oq = (np.tile([1.0, 0, 0, 0], (c.num_frames, 1)) if c.object_quat is None else np.asarray(c.object_quat))
+        g = lambda a: np.gradient(a, 1.0 / c.fps, axis=0) if c.num_frames > 1 else np.zeros_like(a)
+        vals = dict(root_pos=np.asarray(c.root_pos), root_quat=np.asarray(c.root_quat), dof=dof, dof_vel=g(dof),
+                    body_pos=kin.body_pos, body_quat=kin.body_quat, body_vel=kin.body_vel,
+                    body_angvel=kin.body_angvel, object_pos=op, object_quat=oq, object_vel=g(op),
+                    body_contact=np.asarray(c.body_contact), object_contact=np.asarray(c.object_contact))
+        for k, v in vals.items():
+            cols[k].append(pad(v))
+    stacked = {k: jp.asarray(np.stack(v)) for k, v in cols.items()}
+    w = np.ones(len(clips)) if weights is None else np.asarray(weights, np.float64)
+    return MotionLibrary(**stacked, has_object=jp.asarray([c.has_object for c in clips]),
+                         length=jp.asarray([c.num_frames for c in clips], jp.int32),
+                         weight=jp.asarray(w / w.sum(), jp.float32), fps=clips[0].fps,
+                         names=tuple(c.name for c in clips))
+
+
+def _slerp(q0, q1, w):
+    dot = jp.sum(q0 * q1, -1, keepdims=True)
+    q1 = jp.where(dot < 0, -q1, q1)
+    return rot.quat_normalize((1 - w) * q0 + w * q1)  # nlerp: exact to O(angle^3) between 30 fps frames
+
+
+def reference_at(lib: MotionLibrary, clip_id, t) -> dict[str, jax.Array]:
+    """The reference state of clip `clip_id` at time t (s), clamped to the clip's end."""
+    f = jp.clip(t * lib.fps, 0.0, (lib.length[clip_id] - 1).astype(jp.float32))
+    i0 = jp.floor(f).astype(jp.int32)
+    i1 = jp.minimum(i0 + 1, lib.length[clip_id] - 1)
+    w = f - i0
+    near = jp.where(w < 0.5, i0, i1)
+    lerp = lambda a: (1 - w) * a[clip_id, i0] + w * a[clip_id, i1]
+    slerp = lambda q: _slerp(q[clip_id, i0], q[clip_id, i1], w)
+    return {
+        "root_pos": lerp(lib.root_pos), "root_quat": slerp(lib.root_quat), "dof": lerp(lib.dof),
+        "dof_vel": lerp(lib.dof_vel), "body_pos": lerp(lib.body_pos), "body_quat": slerp(lib.body_quat),
+        "body_vel": lerp(lib.body_vel), "body_angvel": lerp(lib.body_angvel),
+        "object_pos": lerp(lib.object_pos), "object_quat": slerp(lib.object_quat),
+        "object_vel": lerp(lib.object_vel), "body_contact": lib.body_contact[clip_id, near],
+        "object_contact": lib.object_contact[clip_id, near], "has_object": lib.has_object[clip_id],
+    }
+
+
+def sample_start(lib: MotionLibrary, key: jax.Array, min_remaining: float = 0.0):
+    """(clip_id, start time) for reference state initialisation: clip by weight, time uniform."""
+    k1, k2 = jax.random.split(key)
+    clip_id = jax.random.choice(k1, lib.num_clips, p=lib.weight)
+    span = jp.maximum(lib.duration(clip_id) - min_remaining, 0.0)
+    return clip_id, jax.random.uniform(k2, ()) * span

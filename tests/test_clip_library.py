@@ -1,0 +1,102 @@
+import jax
+import jax.numpy as jp
+import numpy as np
+import pytest
+
+from hoijax.body import names
+from hoijax.body.skeleton import fitted_skeleton
+from hoijax.data import clip as C
+from hoijax.data.library import build_library, reference_at, sample_start
+
+
+def _toy(T=31, fps=30.0, with_object=True):
+    t = np.arange(T) / fps
+    yaw = 0.5 * t
+    root_quat = np.stack([np.cos(yaw / 2), 0 * t, 0 * t, np.sin(yaw / 2)], -1)
+    root_pos = np.stack([t, 0.2 * t, 0.9 + 0 * t], -1)
+    dof = np.zeros((T, 153))
+    dof[:, names.DOF_NAMES.index("L_Knee_y")] = t
+    bc = np.zeros((T, 52), bool)
+    bc[10:, names.BODY_INDEX["L_Wrist"]] = True
+    kw = dict(object_pos=root_pos + [0.5, 0, 0], object_quat=root_quat, object_name="smallbox") if with_object else {}
+    return C.from_arrays("toy", fps, root_pos, root_quat, dof, body_contact=bc, object_contact=bc.any(1), **kw)
+
+
+def test_from_arrays_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="clip x: dof has shape"):
+        C.from_arrays("x", 30, np.zeros((5, 3)), np.zeros((5, 4)), np.zeros((5, 152)))
+
+
+def test_resample_interpolates_positions_and_rotations():
+    c = _toy()
+    r = C.resample(c, 60.0)
+    assert r.num_frames == 61 and abs(r.duration - c.duration) < 1e-6
+    np.testing.assert_allclose(np.asarray(r.root_pos)[1], (np.asarray(c.root_pos)[0] + np.asarray(c.root_pos)[1]) / 2,
+                               atol=1e-6)
+    yaw_mid = 0.5 * (0.5 / 30.0)  # yaw rate 0.5 rad/s, half a 30 fps frame
+    np.testing.assert_allclose(np.asarray(r.root_quat)[1], [np.cos(yaw_mid / 2), 0, 0, np.sin(yaw_mid / 2)],
+                               atol=1e-6)
+    k = names.DOF_NAMES.index("L_Knee_y")
+    np.testing.assert_allclose(np.asarray(r.dof)[:, k], np.arange(61) / 60.0, atol=1e-6)
+
+
+def test_crop_and_bounds():
+    c = _toy()
+    assert C.crop(c, 5, 15).num_frames == 10
+    with pytest.raises(ValueError, match="outside its 31 frames"):
+        C.crop(c, 5, 40)
+
+
+def test_mirror_is_an_involution_and_reflects_body_positions():
+    c = _toy()
+    m = C.mirror(c)
+    mm = C.mirror(m)
+    np.testing.assert_allclose(np.asarray(mm.dof), np.asarray(c.dof))
+    np.testing.assert_allclose(np.asarray(mm.root_quat), np.asarray(c.root_quat))
+    assert np.asarray(m.body_contact)[15, names.BODY_INDEX["R_Wrist"]]
+    # with a symmetric skeleton, mirrored FK = reflected FK with left/right swapped
+    off = np.asarray(fitted_skeleton().offsets).copy()
+    for i, n in enumerate(names.BODY_NAMES):
+        if n.startswith("L_"):
+            j = names.BODY_INDEX["R_" + n[2:]]
+            avg = 0.5 * (off[i] + off[j] * [1, -1, 1])
+            off[i], off[j] = avg, avg * [1, -1, 1]
+        elif not n.startswith("R_"):
+            off[i, 1] = 0.0
+    k, km = C.kinematics(c, off), C.kinematics(m, off)
+    swap = C._MIRROR_BODY
+    np.testing.assert_allclose(km.body_pos, (k.body_pos * [1, -1, 1])[:, swap], atol=1e-5)
+
+
+def test_yaw_translate_moves_body_and_object_rigidly():
+    c = _toy()
+    y = C.yaw_translate(c, np.pi / 2, (1.0, 2.0))
+    np.testing.assert_allclose(np.asarray(y.root_pos)[-1, :2], [-0.2 + 1.0, 1.0 + 2.0], atol=1e-5)
+    d0 = np.asarray(c.object_pos) - np.asarray(c.root_pos)
+    d1 = np.asarray(y.object_pos) - np.asarray(y.root_pos)
+    np.testing.assert_allclose(np.linalg.norm(d0, axis=1), np.linalg.norm(d1, axis=1), atol=1e-5)
+
+
+def test_library_reference_at_interpolates_and_pads():
+    off = fitted_skeleton().offsets
+    a, b = _toy(31), C.crop(_toy(31, with_object=False), 0, 11)
+    lib = build_library([a, b], off)
+    assert lib.root_pos.shape == (2, 31, 3) and lib.length.tolist() == [31, 11]
+    ref = jax.jit(reference_at)(lib, 0, 0.5 / 30.0)  # halfway between frames 0 and 1
+    np.testing.assert_allclose(np.asarray(ref["root_pos"]), [0.5 / 30, 0.1 / 30, 0.9], atol=1e-6)
+    k = names.DOF_NAMES.index("L_Knee_y")
+    np.testing.assert_allclose(float(ref["dof_vel"][k]), 1.0, atol=1e-4)  # knee angle = t
+    np.testing.assert_allclose(np.asarray(ref["body_vel"][0]), [1.0, 0.2, 0.0], atol=1e-4)
+    late = reference_at(lib, 1, 5.0)  # clamped to the short clip's last frame
+    np.testing.assert_allclose(np.asarray(late["root_pos"]), np.asarray(b.root_pos)[-1], atol=1e-6)
+    assert not bool(late["has_object"]) and bool(reference_at(lib, 0, 1.0)["object_contact"])
+    batched = jax.vmap(reference_at, in_axes=(None, 0, 0))(lib, jp.array([0, 1]), jp.array([0.1, 0.2]))
+    assert batched["body_pos"].shape == (2, 52, 3)
+
+
+def test_sample_start_respects_weights_and_duration():
+    off = fitted_skeleton().offsets
+    lib = build_library([_toy(31), _toy(61)], off, weights=[0.0, 1.0])
+    ids, ts = jax.vmap(lambda k: sample_start(lib, k, 0.5))(jax.random.split(jax.random.PRNGKey(0), 64))
+    assert (np.asarray(ids) == 1).all()
+    assert (np.asarray(ts) >= 0).all() and (np.asarray(ts) <= 2.0 - 0.5 + 1e-6).all()
