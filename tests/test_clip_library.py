@@ -18,7 +18,9 @@ def _toy(T=31, fps=30.0, with_object=True):
     dof[:, names.DOF_NAMES.index("L_Knee_y")] = t
     bc = np.zeros((T, 52), bool)
     bc[10:, names.BODY_INDEX["L_Wrist"]] = True
-    kw = dict(object_pos=root_pos + [0.5, 0, 0], object_quat=root_quat, object_name="smallbox") if with_object else {}
+    kw = {}
+    if with_object:
+        kw = dict(object_pos=root_pos + [0.5, 0, 0], object_quat=root_quat, object_name="smallbox")
     return C.from_arrays("toy", fps, root_pos, root_quat, dof, body_contact=bc, object_contact=bc.any(1), **kw)
 
 
@@ -31,8 +33,8 @@ def test_resample_interpolates_positions_and_rotations():
     c = _toy()
     r = C.resample(c, 60.0)
     assert r.num_frames == 61 and abs(r.duration - c.duration) < 1e-6
-    np.testing.assert_allclose(np.asarray(r.root_pos)[1], (np.asarray(c.root_pos)[0] + np.asarray(c.root_pos)[1]) / 2,
-                               atol=1e-6)
+    mid = (np.asarray(c.root_pos)[0] + np.asarray(c.root_pos)[1]) / 2
+    np.testing.assert_allclose(np.asarray(r.root_pos)[1], mid, atol=1e-6)
     yaw_mid = 0.5 * (0.5 / 30.0)  # yaw rate 0.5 rad/s, half a 30 fps frame
     np.testing.assert_allclose(np.asarray(r.root_quat)[1], [np.cos(yaw_mid / 2), 0, 0, np.sin(yaw_mid / 2)],
                                atol=1e-6)

@@ -66,3 +66,48 @@ def xyzw_to_wxyz(q):
 
 def wxyz_to_xyzw(q):
     return jp.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def mat_to_xyz_hinges(R):
+    """Exact inverse of xyz_hinges_to_quat for matrices: R = Rx(a) Ry(b) Rz(c) -> (a, b, c).
+
+    b in [-pi/2, pi/2]; at gimbal lock (|b| = pi/2) a carries the whole remaining rotation.
+    """
+    a = jp.arctan2(-R[..., 1, 2], R[..., 2, 2])
+    b = jp.arctan2(R[..., 0, 2], jp.sqrt(R[..., 1, 2] ** 2 + R[..., 2, 2] ** 2))
+    c = jp.arctan2(-R[..., 0, 1], R[..., 0, 0])
+    return jp.stack([a, b, c], axis=-1)
+
+
+def mat_to_quat(R):
+    """(..., 3, 3) -> (..., 4) w-first, w >= 0 (Shepperd's method, branch-free)."""
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    tr = m00 + m11 + m22
+    cands = jp.stack([
+        jp.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1),
+        jp.stack([R[..., 2, 1] - R[..., 1, 2], 1 + m00 - m11 - m22, R[..., 0, 1] + R[..., 1, 0],
+                  R[..., 0, 2] + R[..., 2, 0]], -1),
+        jp.stack([R[..., 0, 2] - R[..., 2, 0], R[..., 0, 1] + R[..., 1, 0], 1 - m00 + m11 - m22,
+                  R[..., 1, 2] + R[..., 2, 1]], -1),
+        jp.stack([R[..., 1, 0] - R[..., 0, 1], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1],
+                  1 - m00 - m11 + m22], -1),
+    ], axis=-2)
+    pick = jp.argmax(jp.stack([tr, m00, m11, m22], -1), axis=-1)
+    q = jp.take_along_axis(cands, pick[..., None, None], axis=-2)[..., 0, :]
+    q = quat_normalize(q)
+    return q * jp.where(q[..., :1] < 0, -1.0, 1.0)
+
+
+def quat_to_axis_angle(q):
+    """(..., 4) -> (..., 3) rotation vector."""
+    q = q * jp.where(q[..., :1] < 0, -1.0, 1.0)
+    s = jp.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    angle = 2.0 * jp.arctan2(s, q[..., :1])
+    return q[..., 1:] * jp.where(s > 1e-9, angle / jp.maximum(s, 1e-12), 2.0)
+
+
+def axis_angle_to_quat(v):
+    angle = jp.linalg.norm(v, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    scale = jp.where(angle > 1e-9, jp.sin(half) / jp.maximum(angle, 1e-12), 0.5)
+    return jp.concatenate([jp.cos(half), v * scale], axis=-1)

@@ -88,7 +88,7 @@ def resample(clip: MotionClip, fps: float) -> MotionClip:
     nearest = np.where(w[:, 0] < 0.5, i0, i1)
     return clip.replace(
         root_pos=lerp(clip.root_pos).astype(np.float32), root_quat=slerp(clip.root_quat).astype(np.float32),
-        dof=((1 - w) * dof[i0] + w * dof[i1]).astype(np.float32),
+        dof=np.angle(np.exp(1j * ((1 - w) * dof[i0] + w * dof[i1]))).astype(np.float32),  # back to (-pi, pi]
         object_pos=None if clip.object_pos is None else lerp(clip.object_pos).astype(np.float32),
         object_quat=None if clip.object_quat is None else slerp(clip.object_quat).astype(np.float32),
         body_contact=np.asarray(clip.body_contact)[nearest],

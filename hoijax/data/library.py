@@ -61,7 +61,7 @@ def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibra
         dof = np.unwrap(np.asarray(c.dof), axis=0)
         op = np.zeros((c.num_frames, 3), np.float32) if c.object_pos is None else np.asarray(c.object_pos)
         oq = (np.tile([1.0, 0, 0, 0], (c.num_frames, 1)) if c.object_quat is None else np.asarray(c.object_quat))
-        g = lambda a: np.gradient(a, 1.0 / c.fps, axis=0) if c.num_frames > 1 else np.zeros_like(a)
+        g = lambda a, c=c: np.gradient(a, 1.0 / c.fps, axis=0) if c.num_frames > 1 else np.zeros_like(a)
         vals = dict(root_pos=np.asarray(c.root_pos), root_quat=np.asarray(c.root_quat), dof=dof, dof_vel=g(dof),
                     body_pos=kin.body_pos, body_quat=kin.body_quat, body_vel=kin.body_vel,
                     body_angvel=kin.body_angvel, object_pos=op, object_quat=oq, object_vel=g(op),

@@ -1,0 +1,134 @@
+"""DeepMimic humanoid3d clips (JSON `Frames`, Y-up, 15 joints) -> hoijax MotionClips.
+
+Row: duration, root pos (3), root quat (w, x, y, z), chest, neck, right hip (quats), right knee
+(angle), right ankle, right shoulder (quats), right elbow (angle), then the left leg and arm alike.
+DeepMimic's axes are x forward, y up, z right; hoijax's are x forward, y left, z up.
+Chest rotation is spread evenly over Torso/Spine/Chest, knee and elbow hinges map onto their lateral
+axis, the arms' rest pose (hanging down) is aligned to our T-pose, hands take the relaxed mean pose.
+Looping clips (`"Loop": "wrap"`) can be chained, carrying root displacement and heading.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax.numpy as jp
+import numpy as np
+
+from hoijax.assets.reference import data_root
+from hoijax.body import names
+from hoijax.body import rotations as rot
+from hoijax.data import retarget
+from hoijax.data.clip import MotionClip, from_arrays, resample, yaw_translate
+
+M = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # DeepMimic (x fwd, y up, z right) -> ours
+DM_LEG_LENGTH = 0.25 * (1.686184 + 1.639480)  # hip-knee + knee-ankle of humanoid.urdf (scale 0.25), m
+TEXTS = {"run": "a person runs forward", "walk": "a person walks forward", "jump": "a person jumps forward",
+         "kick": "a person does a high kick", "spinkick": "a person does a spinning kick",
+         "dance_a": "a person dances", "dance_b": "a person dances energetically",
+         "backflip": "a person does a backflip", "cartwheel": "a person does a cartwheel",
+         "punch": "a person punches", "roll": "a person rolls on the ground", "spin": "a person spins around",
+         "crawl": "a person crawls", "getup_facedown": "a person gets up from lying face down",
+         "getup_faceup": "a person gets up from lying on the back"}
+_LAYOUT = [("chest", 4), ("neck", 4), ("r_hip", 4), ("r_knee", 1), ("r_ankle", 4), ("r_shoulder", 4),
+           ("r_elbow", 1), ("l_hip", 4), ("l_knee", 1), ("l_ankle", 4), ("l_shoulder", 4), ("l_elbow", 1)]
+
+
+def deepmimic_dir(root: Path | None = None) -> Path:
+    cand = (root or data_root()) / "deepmimic"
+    if cand.exists():
+        return cand
+    try:
+        import pybullet_data
+
+        return Path(pybullet_data.getDataPath()) / "data" / "motions"
+    except ImportError as e:
+        raise FileNotFoundError(f"DeepMimic clips not found at {cand}: put humanoid3d_*.txt there "
+                                "(or pip install pybullet)") from e
+
+
+def _conv(R: np.ndarray) -> np.ndarray:
+    return M @ R @ M.T
+
+
+def _qmat(q: np.ndarray) -> np.ndarray:
+    return _conv(np.asarray(rot.quat_to_mat(jp.asarray(q / np.linalg.norm(q, axis=-1, keepdims=True)))))
+
+
+def _hinge_z(angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(angle.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return _conv(R)
+
+
+def parse_frames(frames: np.ndarray, leg_length: float) -> dict[str, np.ndarray]:
+    """DeepMimic rows (T, 44) -> root_pos, root_quat (w-first, ours) and dof (T, 153)."""
+    T = len(frames)
+    root_pos = frames[:, 1:4] @ M.T * (leg_length / DM_LEG_LENGTH)
+    R_root = _qmat(frames[:, 4:8])
+    col, parts = 8, {}
+    for key, width in _LAYOUT:
+        v = frames[:, col:col + width]
+        parts[key] = _hinge_z(v[:, 0]) if width == 1 else _qmat(v)
+        col += width
+    third = retarget.fractional_rotation(parts["chest"], 1.0 / 3.0)
+    local = {"Torso": third, "Spine": third, "Chest": third, "Neck": parts["neck"]}
+    for s, p in (("L", "l_"), ("R", "r_")):
+        A = retarget.ARMS_DOWN[s]
+        local[f"{s}_Hip"], local[f"{s}_Knee"], local[f"{s}_Ankle"] = parts[p + "hip"], parts[p + "knee"], parts[p + "ankle"]
+        # thorax stays at rest, so the shoulder's parent frame is the chest's: G_sh = G_chest L_dm A
+        local[f"{s}_Shoulder"] = parts[p + "shoulder"] @ A
+        local[f"{s}_Elbow"] = A.T @ parts[p + "elbow"] @ A
+    G = retarget.globals_from_locals(R_root, local, T)
+    dof = retarget.set_relaxed_hands(retarget.dof_from_globals(G))
+    return {"root_pos": root_pos, "root_quat": np.asarray(rot.mat_to_quat(jp.asarray(R_root))), "dof": dof}
+
+
+def chain_cycles(clip: MotionClip, cycles: int) -> MotionClip:
+    """Repeat a looping clip, each cycle starting where the last ended (planar position and heading)."""
+    if cycles <= 1:
+        return clip
+    q0, q1 = np.asarray(clip.root_quat)[0], np.asarray(clip.root_quat)[-1]
+    yaw = lambda q: np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+    dyaw = yaw(q1) - yaw(q0)
+    p0, p1 = np.asarray(clip.root_pos)[0], np.asarray(clip.root_pos)[-1]
+    parts = [clip]
+    cur = clip
+    for _ in range(cycles - 1):
+        # rotate the cycle about its own start, then put its start on the previous cycle's end
+        c, s = np.cos(dyaw), np.sin(dyaw)
+        start = np.asarray(cur.root_pos)[0]
+        nxt = yaw_translate(cur.replace(root_pos=np.asarray(cur.root_pos) - start * [1, 1, 0]), dyaw)
+        end = np.asarray(cur.root_pos)[-1]
+        nxt = nxt.replace(root_pos=np.asarray(nxt.root_pos) + end * [1, 1, 0])
+        parts.append(nxt)
+        cur = nxt
+        del c, s
+    del p0, p1
+    cat = lambda *a: np.concatenate([a[0]] + [x[1:] for x in a[1:]], 0)  # drop each repeated first frame
+    return clip.replace(root_pos=cat(*[p.root_pos for p in parts]), root_quat=cat(*[p.root_quat for p in parts]),
+                        dof=cat(*[p.dof for p in parts]), body_contact=cat(*[p.body_contact for p in parts]),
+                        object_contact=cat(*[p.object_contact for p in parts]))
+
+
+def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cycles: int = 1,
+                   fps: float = 30.0) -> MotionClip:
+    """humanoid3d_<name>.txt as a clip on our body, resampled to fps and ground-aligned."""
+    path = deepmimic_dir(root) / f"humanoid3d_{name}.txt"
+    if not path.exists():
+        raise FileNotFoundError(f"DeepMimic clip {path} not found")
+    doc = json.loads(path.read_text())
+    frames = np.asarray(doc["Frames"], np.float64)
+    if frames.ndim != 2 or frames.shape[1] != 44:
+        raise ValueError(f"{path}: expected (T, 44) frames, got {frames.shape}")
+    leg = float(np.linalg.norm(offsets[names.BODY_INDEX["L_Knee"]]) + np.linalg.norm(offsets[names.BODY_INDEX["L_Ankle"]]))
+    p = parse_frames(frames, leg)
+    src_fps = 1.0 / float(np.median(frames[:-1, 0])) if len(frames) > 1 else 30.0
+    clip = from_arrays(f"deepmimic_{name}", src_fps, p["root_pos"], p["root_quat"], p["dof"],
+                       text=TEXTS.get(name, f"a person does {name.replace('_', ' ')}"))
+    if doc.get("Loop") == "wrap" and cycles > 1:
+        clip = chain_cycles(clip, cycles)
+    clip = resample(clip, fps)
+    return retarget.ground_align(clip, offsets, table_geoms)
