@@ -84,7 +84,8 @@ def mat_to_quat(R):
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     tr = m00 + m11 + m22
     cands = jp.stack([
-        jp.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1),
+        jp.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                  R[..., 1, 0] - R[..., 0, 1]], -1),
         jp.stack([R[..., 2, 1] - R[..., 1, 2], 1 + m00 - m11 - m22, R[..., 0, 1] + R[..., 1, 0],
                   R[..., 0, 2] + R[..., 2, 0]], -1),
         jp.stack([R[..., 0, 2] - R[..., 2, 0], R[..., 0, 1] + R[..., 1, 0], 1 - m00 + m11 - m22,
@@ -107,7 +108,11 @@ def quat_to_axis_angle(q):
 
 
 def axis_angle_to_quat(v):
-    angle = jp.linalg.norm(v, axis=-1, keepdims=True)
+    """Rotation vector -> quaternion; differentiable at zero (Taylor branch, double-where)."""
+    sq = jp.sum(v * v, axis=-1, keepdims=True)
+    small = sq < 1e-12
+    angle = jp.sqrt(jp.where(small, 1.0, sq))
     half = 0.5 * angle
-    scale = jp.where(angle > 1e-9, jp.sin(half) / jp.maximum(angle, 1e-12), 0.5)
-    return jp.concatenate([jp.cos(half), v * scale], axis=-1)
+    scale = jp.where(small, 0.5 - sq / 48.0, jp.sin(half) / angle)
+    w = jp.where(small, 1.0 - sq / 8.0, jp.cos(half))
+    return jp.concatenate([w, v * scale], axis=-1)

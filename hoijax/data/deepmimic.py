@@ -63,6 +63,13 @@ def _hinge_z(angle: np.ndarray) -> np.ndarray:
     return _conv(R)
 
 
+def leg_length(offsets) -> float:
+    """Hip-knee + knee-ankle length of our left leg (m)."""
+    off = np.asarray(offsets)
+    knee, ankle = off[names.BODY_INDEX["L_Knee"]], off[names.BODY_INDEX["L_Ankle"]]
+    return float(np.linalg.norm(knee) + np.linalg.norm(ankle))
+
+
 def parse_frames(frames: np.ndarray, leg_length: float) -> dict[str, np.ndarray]:
     """DeepMimic rows (T, 44) -> root_pos, root_quat (w-first, ours) and dof (T, 153)."""
     T = len(frames)
@@ -77,7 +84,8 @@ def parse_frames(frames: np.ndarray, leg_length: float) -> dict[str, np.ndarray]
     local = {"Torso": third, "Spine": third, "Chest": third, "Neck": parts["neck"]}
     for s, p in (("L", "l_"), ("R", "r_")):
         A = retarget.ARMS_DOWN[s]
-        local[f"{s}_Hip"], local[f"{s}_Knee"], local[f"{s}_Ankle"] = parts[p + "hip"], parts[p + "knee"], parts[p + "ankle"]
+        for ours, theirs in (("Hip", "hip"), ("Knee", "knee"), ("Ankle", "ankle")):
+            local[f"{s}_{ours}"] = parts[p + theirs]
         # thorax stays at rest, so the shoulder's parent frame is the chest's: G_sh = G_chest L_dm A
         local[f"{s}_Shoulder"] = parts[p + "shoulder"] @ A
         local[f"{s}_Elbow"] = A.T @ parts[p + "elbow"] @ A
@@ -90,27 +98,22 @@ def chain_cycles(clip: MotionClip, cycles: int) -> MotionClip:
     """Repeat a looping clip, each cycle starting where the last ended (planar position and heading)."""
     if cycles <= 1:
         return clip
-    q0, q1 = np.asarray(clip.root_quat)[0], np.asarray(clip.root_quat)[-1]
     yaw = lambda q: np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
-    dyaw = yaw(q1) - yaw(q0)
-    p0, p1 = np.asarray(clip.root_pos)[0], np.asarray(clip.root_pos)[-1]
+    dyaw = yaw(np.asarray(clip.root_quat)[-1]) - yaw(np.asarray(clip.root_quat)[0])
+    planar = np.array([1.0, 1.0, 0.0], np.float32)
     parts = [clip]
-    cur = clip
     for _ in range(cycles - 1):
-        # rotate the cycle about its own start, then put its start on the previous cycle's end
-        c, s = np.cos(dyaw), np.sin(dyaw)
-        start = np.asarray(cur.root_pos)[0]
-        nxt = yaw_translate(cur.replace(root_pos=np.asarray(cur.root_pos) - start * [1, 1, 0]), dyaw)
-        end = np.asarray(cur.root_pos)[-1]
-        nxt = nxt.replace(root_pos=np.asarray(nxt.root_pos) + end * [1, 1, 0])
-        parts.append(nxt)
-        cur = nxt
-        del c, s
-    del p0, p1
-    cat = lambda *a: np.concatenate([a[0]] + [x[1:] for x in a[1:]], 0)  # drop each repeated first frame
-    return clip.replace(root_pos=cat(*[p.root_pos for p in parts]), root_quat=cat(*[p.root_quat for p in parts]),
-                        dof=cat(*[p.dof for p in parts]), body_contact=cat(*[p.body_contact for p in parts]),
-                        object_contact=cat(*[p.object_contact for p in parts]))
+        cur = parts[-1]
+        # rotate the cycle about its own start by the per-cycle heading change, start it at cur's end
+        start, end = np.asarray(cur.root_pos)[0] * planar, np.asarray(cur.root_pos)[-1] * planar
+        nxt = yaw_translate(cur.replace(root_pos=np.asarray(cur.root_pos) - start), dyaw)
+        parts.append(nxt.replace(root_pos=np.asarray(nxt.root_pos) + end))
+
+    def cat(field):  # drop each later cycle's first frame: it repeats the previous cycle's last
+        arrs = [np.asarray(getattr(p, field)) for p in parts]
+        return np.concatenate([arrs[0]] + [a[1:] for a in arrs[1:]], 0)
+
+    return clip.replace(**{f: cat(f) for f in ("root_pos", "root_quat", "dof", "body_contact", "object_contact")})
 
 
 def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cycles: int = 1,
@@ -123,7 +126,7 @@ def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cy
     frames = np.asarray(doc["Frames"], np.float64)
     if frames.ndim != 2 or frames.shape[1] != 44:
         raise ValueError(f"{path}: expected (T, 44) frames, got {frames.shape}")
-    leg = float(np.linalg.norm(offsets[names.BODY_INDEX["L_Knee"]]) + np.linalg.norm(offsets[names.BODY_INDEX["L_Ankle"]]))
+    leg = leg_length(offsets)
     p = parse_frames(frames, leg)
     src_fps = 1.0 / float(np.median(frames[:-1, 0])) if len(frames) > 1 else 30.0
     clip = from_arrays(f"deepmimic_{name}", src_fps, p["root_pos"], p["root_quat"], p["dof"],

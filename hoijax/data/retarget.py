@@ -83,7 +83,8 @@ def sole_points(table_geoms: list[dict]) -> dict[int, np.ndarray]:
     for b in names.FOOT_BODIES:
         g = table_geoms[names.BODY_INDEX[b]]
         c, h = np.array(g["pos"]), np.array(g["size"])
-        out[names.BODY_INDEX[b]] = np.array([c + [sx * h[0], sy * h[1], -h[2]] for sx in (-1, 1) for sy in (-1, 1)])
+        corners = [c + [sx * h[0], sy * h[1], -h[2]] for sx in (-1, 1) for sy in (-1, 1)]
+        out[names.BODY_INDEX[b]] = np.array(corners)
     return out
 
 
