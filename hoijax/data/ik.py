@@ -15,7 +15,7 @@ import numpy as np
 
 from hoijax.body import names
 from hoijax.body import rotations as rot
-from hoijax.body.fk import forward_kinematics
+from hoijax.body.fk import forward_kinematics, position_jacobian
 
 BODY_DOF = np.array(names.BODY_DOF)
 
@@ -40,26 +40,26 @@ def solve_sequence(offsets, targets, mask, fingers, init_root_quat, iters_first:
     offsets = jp.asarray(offsets, jp.float32)
     w = mask.astype(jp.float32)
 
-    def fk_pos(root_pos, root_quat, body_dof):
-        dof = jp.zeros(153).at[BODY_DOF].set(body_dof).at[np.array(names.FINGER_DOF)].set(fingers)
-        return forward_kinematics(offsets, root_pos, root_quat, dof)[0]
-
-    def residual(p, q_base, target, prev):
-        q = rot.quat_normalize(rot.quat_mul(rot.axis_angle_to_quat(p[3:6]), q_base))
-        pos = fk_pos(p[:3], q, p[6:])
-        r_pos = ((pos - target) * w[:, None]).reshape(-1)
-        return jp.concatenate([r_pos, jp.sqrt(smooth) * (p[6:] - prev), jp.sqrt(prior) * p[6:]])
+    cols = np.concatenate([np.arange(6), 6 + BODY_DOF])
+    finger_idx = np.array(names.FINGER_DOF)
+    reg = jp.concatenate([jp.zeros(6), jp.full(63, smooth + prior)])
 
     def lm(state, target, prev, n):
+        """n Gauss-Newton steps with Levenberg damping, on the analytic position Jacobian."""
+
         def body(carry, _):
             p, q = carry
-            x = jp.concatenate([p[:3], jp.zeros(3), p[6:]])
-            r = residual(x, q, target, prev)
-            J = jax.jacfwd(residual)(x, q, target, prev)
-            step = -jp.linalg.solve(J.T @ J + damping * jp.eye(J.shape[1]), J.T @ r)
-            x = x + step
-            q = rot.quat_normalize(rot.quat_mul(rot.axis_angle_to_quat(x[3:6]), q))
-            return (x, q), jp.sum(r ** 2)
+            dof = jp.zeros(153).at[BODY_DOF].set(p[6:]).at[finger_idx].set(fingers)
+            pos, J = position_jacobian(offsets, p[:3], q, dof)
+            J = J[:, :, cols] * w[:, None, None]
+            r = (pos - target) * w[:, None]
+            Jf, rf = J.reshape(-1, 69), r.reshape(-1)
+            g = Jf.T @ rf + jp.concatenate([jp.zeros(6), smooth * (p[6:] - prev) + prior * p[6:]])
+            H = Jf.T @ Jf + jp.diag(reg) + damping * jp.eye(69)
+            step = -jp.linalg.solve(H, g)
+            q = rot.quat_normalize(rot.quat_mul(rot.axis_angle_to_quat(step[3:6]), q))
+            p = jp.concatenate([p[:3] + step[:3], jp.zeros(3), p[6:] + step[6:]])
+            return (p, q), jp.sum(rf ** 2)
 
         (p, q), _ = jax.lax.scan(body, state, None, length=n)
         return p, q
