@@ -60,6 +60,86 @@ def _describe(args) -> int:
     return 0
 
 
+def _sources() -> dict[str, list[str]]:
+    """Clip names per available source under the data root."""
+    from hoijax.assets.reference import data_root
+
+    root = data_root()
+    out: dict[str, list[str]] = {}
+    try:
+        from hoijax.data.omomo import clip_names
+
+        out["omomo"] = clip_names()
+    except FileNotFoundError:
+        pass
+    dm = root / "deepmimic"
+    if dm.exists():
+        out["deepmimic"] = sorted(p.stem.replace("humanoid3d_", "deepmimic_") for p in dm.glob("humanoid3d_*.txt"))
+    for src in ("bandai", "bandai2", "cmu"):
+        d = root / src
+        if d.exists():
+            out[src] = sorted(p.stem for p in d.glob("*.bvh"))
+    return out
+
+
+def load_named_clip(name: str):
+    """A clip by name from any source (OMOMO name, deepmimic_<motion>, or a BVH stem)."""
+    from hoijax.assets.reference import data_root
+    from hoijax.body.skeleton import fitted_skeleton, load_table
+
+    skel, geoms = fitted_skeleton(), load_table()["geoms"]
+    sources = _sources()
+    if name in sources.get("omomo", []):
+        from hoijax.data.omomo import load_clips
+
+        return load_clips([name])[0]
+    if name in sources.get("deepmimic", []):
+        from hoijax.data.deepmimic import load_deepmimic
+
+        return load_deepmimic(name.removeprefix("deepmimic_"), skel.offsets, geoms)
+    for src in ("bandai", "bandai2", "cmu"):
+        if name in sources.get(src, []):
+            from hoijax.data.mocap import bandai_text, load_bvh_clip
+
+            path = data_root() / src / f"{name}.bvh"
+            return load_bvh_clip(path, skel.offsets, geoms, text=bandai_text(path))[0]
+    raise ValueError(f"unknown clip {name!r}: `hoijax data list` shows the available ones")
+
+
+def _data(args) -> int:
+    if args.action == "list":
+        for src, clips in _sources().items():
+            print(f"{src} ({len(clips)}): {' '.join(clips)}")
+        return 0
+    if not args.name:
+        raise ValueError("hoijax data show needs a clip NAME")
+    from hoijax.data.hoi_prior import contact_summary
+
+    clip = load_named_clip(args.name)
+    facts = {"name": clip.name, **contact_summary(clip), "duration_s": round(clip.duration, 3)}
+    print(json.dumps(facts, indent=1) if args.json else "\n".join(f"{k}: {v}" for k, v in facts.items()))
+    return 0
+
+
+def _render(args) -> int:
+    import numpy as np
+
+    from hoijax.assets.scene import build_model
+    from hoijax.viz.render import render_frames, save_strip
+
+    clip = load_named_clip(args.clip)
+    idx = np.linspace(0, clip.num_frames - 1, args.frames).astype(int)
+    m = build_model(None)
+    q = np.concatenate([np.asarray(clip.root_pos), np.asarray(clip.root_quat), np.asarray(clip.dof)], 1)[idx]
+    out = args.out or f"runs/render/{clip.name}.png"
+    import os
+
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    save_strip(render_frames(m, q, size=(args.width, args.height)), out)
+    print(out)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="hoijax", description="Dynamic human-object interaction in JAX/MJX.")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -69,6 +149,18 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
     d.add_argument("--json", action="store_true", help="machine-readable output")
     d.set_defaults(func=_describe)
+    dd = sub.add_parser("data", help="list clips or show one clip's facts")
+    dd.add_argument("action", choices=["list", "show"])
+    dd.add_argument("name", nargs="?", help="clip name (for show)")
+    dd.add_argument("--json", action="store_true")
+    dd.set_defaults(func=_data)
+    r = sub.add_parser("render", help="render a clip on the humanoid to a PNG strip")
+    r.add_argument("clip", help="clip name (see `hoijax data list`)")
+    r.add_argument("--frames", type=int, default=6)
+    r.add_argument("--width", type=int, default=240)
+    r.add_argument("--height", type=int, default=320)
+    r.add_argument("--out", default=None, help="PNG path (default runs/render/<clip>.png)")
+    r.set_defaults(func=_render)
     args = p.parse_args(argv)
     try:
         return args.func(args)

@@ -94,7 +94,7 @@ def _axis_rot(axis: str, deg: np.ndarray) -> np.ndarray:
     c, s = np.cos(t), np.sin(t)
     R = np.zeros(t.shape + (3, 3))
     a = "XYZ".index(axis)
-    b, d = [k for k in range(3) if k != a]
+    b, d = (a + 1) % 3, (a + 2) % 3  # cyclic order keeps the right-hand rule for Y as well
     R[..., a, a] = 1.0
     R[..., b, b], R[..., d, d] = c, c
     R[..., b, d], R[..., d, b] = -s, s

@@ -122,9 +122,13 @@ def load_bvh_clip(path, offsets, table_geoms, text: str = "", fps: float = 30.0,
         targets = targets[: int(max_seconds * src_fps / step) + 1]
     fingers = jp.asarray(retarget.relaxed_hand_dof(), jp.float32)
     q0 = _root_init(targets, mask, offsets)
-    rp, rq, dof, err = solve_sequence(jp.asarray(offsets, jp.float32), jp.asarray(targets, jp.float32),
+    n = len(targets)
+    bucket = int(np.ceil(n / 128) * 128)  # one compiled solver per 128-frame bucket
+    padded = np.concatenate([targets, np.repeat(targets[-1:], bucket - n, 0)], 0)
+    rp, rq, dof, err = solve_sequence(jp.asarray(offsets, jp.float32), jp.asarray(padded, jp.float32),
                                       jp.asarray(mask), fingers, jp.asarray(q0, jp.float32))
-    dof = np.angle(np.exp(1j * np.asarray(dof)))
+    rp, rq, dof, err = (np.asarray(a)[:n] for a in (rp, rq, dof, err))
+    dof = np.angle(np.exp(1j * dof))
     clip = from_arrays(path.stem, src_fps / step, np.asarray(rp), np.asarray(rq), dof, text=text)
     clip = retarget.ground_align(resample(clip, fps), offsets, table_geoms)
     err = np.asarray(err)

@@ -64,3 +64,31 @@ def load_bundle(path: Path | None = None, names: list[str] | None = None,
         if missing:
             raise KeyError(f"{path} has no clip(s) {missing}")
         return {k: parse_rows(k, d[k], drop_first) for k in keys}
+
+
+TEXTS_JSON = Path("omomo") / "omomo_text_annotations.json"
+
+
+def load_texts(root: Path | None = None) -> dict[str, str]:
+    """{clip name: sentence} from omomo_text_annotations.json ({} when absent)."""
+    import json
+
+    path = (root or data_root()) / TEXTS_JSON
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def load_clips(names: list[str] | None = None, root: Path | None = None):
+    """OMOMO_retarget_all clips as MotionClips (object name from the clip name, text joined)."""
+    from hoijax.data.clip import from_arrays
+
+    parsed = load_bundle(bundle_path(root), names)
+    texts = load_texts(root)
+    return [from_arrays(k, FPS, p["root_pos"], p["root_quat"], p["dof"], text=texts.get(k, ""),
+                        object_name=k.split("_")[1], object_pos=p["object_pos"], object_quat=p["object_quat"],
+                        body_contact=p["body_contact"], object_contact=p["object_contact"])
+            for k, p in parsed.items()]
+
+
+def clip_names(root: Path | None = None) -> list[str]:
+    with np.load(bundle_path(root)) as d:
+        return sorted(d.files)
