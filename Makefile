@@ -7,13 +7,19 @@ OBJ ?= largetable
 export HOIJAX_DATA ?= $(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external)
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test lint bench gpu-wheels describe fit-skeleton
+.PHONY: setup test lint bench gpu-wheels describe fit-skeleton render data
+# XLA:CPU's multi-threaded Eigen pool deadlocks on vmapped MJX steps on 2-core machines (jax 0.10.2)
+export XLA_FLAGS ?= --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1
+CLIP ?= deepmimic_jump
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
 $(VENV)/.installed: $(BIN)/python pyproject.toml
+	@# headless rendering (MuJoCo via EGL) needs libEGL/libGL; install them if missing and we are root
+	@if ! ldconfig -p | grep -q libEGL.so.1 && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  apt-get update -qq && apt-get install -y -qq libegl1 libgl1; fi
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $@
 
@@ -30,6 +36,12 @@ bench: setup
 
 describe: setup
 	$(BIN)/hoijax describe --object $(OBJ)
+
+data: setup
+	$(BIN)/hoijax data list
+
+render: setup
+	$(BIN)/hoijax render $(CLIP)
 
 fit-skeleton: setup
 	$(BIN)/python experiments/fit_skeleton.py

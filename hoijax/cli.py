@@ -135,9 +135,34 @@ def _render(args) -> int:
     import os
 
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
-    save_strip(render_frames(m, q, size=(args.width, args.height)), out)
+    source, mask = None, None
+    if args.source:
+        source, mask = _source_joints(clip, idx)
+    imgs = render_frames(m, q, size=(args.width, args.height), source=source, source_mask=mask,
+                         offset=(0.0, 0.9, 0.0))
+    save_strip(imgs, out)
     print(out)
     return 0
+
+
+def _source_joints(clip, idx):
+    """The BVH source's scaled joint positions at frames idx, placed like the retargeted clip."""
+    import numpy as np
+
+    from hoijax.assets.reference import data_root
+    from hoijax.body.skeleton import fitted_skeleton
+    from hoijax.data.clip import kinematics
+    from hoijax.data.mocap import bvh_targets
+
+    path = next((data_root() / s / f"{clip.name}.bvh" for s in ("bandai", "bandai2", "cmu")
+                 if (data_root() / s / f"{clip.name}.bvh").exists()), None)
+    if path is None:
+        raise ValueError(f"--source needs a BVH clip; {clip.name} is not one")
+    targets, mask, fps, _ = bvh_targets(path, fitted_skeleton().offsets)
+    t = np.clip(np.round(idx * fps / clip.fps).astype(int), 0, len(targets) - 1)
+    src = targets[t]
+    kin = kinematics(clip, fitted_skeleton().offsets)
+    return src + (kin.body_pos[idx, 0] - src[:, 0])[:, None], mask
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--width", type=int, default=240)
     r.add_argument("--height", type=int, default=320)
     r.add_argument("--out", default=None, help="PNG path (default runs/render/<clip>.png)")
+    r.add_argument("--source", action="store_true", help="draw the BVH source skeleton beside the body")
     r.set_defaults(func=_render)
     args = p.parse_args(argv)
     try:
