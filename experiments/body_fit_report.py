@@ -14,11 +14,10 @@ import json
 
 import jax
 import jax.numpy as jp
-import mujoco
 import numpy as np
 import trimesh
 
-from hoijax.assets.reference import data_root, reference_xml_path
+from hoijax.assets.reference import data_root, reference_body_positions
 from hoijax.body import names, skeleton
 from hoijax.body.fk import forward_kinematics
 from hoijax.data.omomo import load_bundle
@@ -26,15 +25,7 @@ from hoijax.eval.hand_contact import hand_surface_distance
 
 
 def reference_positions(c: dict) -> np.ndarray:
-    m = mujoco.MjModel.from_xml_path(str(reference_xml_path()))
-    d = mujoco.MjData(m)
-    ids = [m.body(n).id for n in names.BODY_NAMES]
-    out = np.zeros((len(c["dof"]), 52, 3))
-    for t in range(len(out)):
-        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = c["root_pos"][t], c["root_quat"][t], c["dof"][t]
-        mujoco.mj_kinematics(m, d)
-        out[t] = d.xpos[ids]
-    return out
+    return reference_body_positions(c["root_pos"], c["root_quat"], c["dof"])
 
 
 def main() -> None:

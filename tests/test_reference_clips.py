@@ -2,13 +2,12 @@
 
 import jax
 import jax.numpy as jp
-import mujoco
 import numpy as np
 import pytest
 import trimesh
 
-from hoijax.assets.reference import reference_xml_path
-from hoijax.body import names, skeleton
+from hoijax.assets.reference import reference_body_positions
+from hoijax.body import skeleton
 from hoijax.body.fk import forward_kinematics
 from hoijax.data.omomo import load_bundle
 from hoijax.eval.hand_contact import hand_surface_distance
@@ -22,15 +21,7 @@ def clips(data_root):
 
 
 def _reference_positions(c):
-    m = mujoco.MjModel.from_xml_path(str(reference_xml_path()))
-    d = mujoco.MjData(m)
-    ids = [m.body(n).id for n in names.BODY_NAMES]
-    out = np.zeros((len(c["dof"]), 52, 3))
-    for t in range(len(out)):
-        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = c["root_pos"][t], c["root_quat"][t], c["dof"][t]
-        mujoco.mj_kinematics(m, d)
-        out[t] = d.xpos[ids]
-    return out
+    return reference_body_positions(c["root_pos"], c["root_quat"], c["dof"])
 
 
 def _ours(skel, c):

@@ -85,3 +85,19 @@ def read_reference(path: Path | None = None) -> ReferenceFacts:
     model = mujoco.MjModel.from_xml_path(str(path))
     mass = np.array([model.body(n).mass[0] for n in names.BODY_NAMES])
     return ReferenceFacts(offsets, np.array(rng), np.array(kp), np.array(kd), np.array(arm), mass)
+
+
+def reference_body_positions(root_pos: np.ndarray, root_quat: np.ndarray, dof: np.ndarray,
+                             path: Path | None = None) -> np.ndarray:
+    """(T, 52, 3) body positions by MuJoCo's kinematics of the reference XML driven by the angles."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(path or reference_xml_path()))
+    d = mujoco.MjData(m)
+    ids = [m.body(n).id for n in names.BODY_NAMES]
+    out = np.zeros((len(dof), 52, 3))
+    for t in range(len(out)):
+        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = root_pos[t], root_quat[t], dof[t]
+        mujoco.mj_kinematics(m, d)
+        out[t] = d.xpos[ids]
+    return out
