@@ -23,8 +23,8 @@ def _variants():
     from hoijax.assets.humanoid import HumanoidConfig
     from hoijax.assets.scene import SceneConfig
 
-    base = SceneConfig()
-    cap = dict(max_geom_pairs=16, max_contact_points=64)
+    base = dataclasses.replace(SceneConfig(), max_geom_pairs=-1, max_contact_points=-1)
+    cap = dict(max_geom_pairs=16, max_contact_points=64)  # SceneConfig's defaults
     return {
         "base": base,  # 120 Hz, Newton 4/8, dense, all contact candidates
         "capped": dataclasses.replace(base, **cap),
@@ -107,7 +107,7 @@ def main() -> None:
     p.add_argument("--out", default=None, help="append JSON lines here")
     a = p.parse_args()
     if a.platform:
-        os.environ["JAX_PLATFORMS"] = a.platform
+        os.environ["JAX_PLATFORMS"] = "cuda" if a.platform == "gpu" else a.platform
     if a.platform == "cpu":  # XLA:CPU's Eigen pool deadlocks on vmapped MJX steps (2 cores, jax 0.10.2)
         os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
     variants = _variants()

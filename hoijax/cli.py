@@ -139,7 +139,7 @@ def _render(args) -> int:
     if args.source:
         source, mask = _source_joints(clip, idx)
     imgs = render_frames(m, q, size=(args.width, args.height), source=source, source_mask=mask,
-                         offset=(0.0, 0.9, 0.0))
+                         offset=(1.0, 0.0, 0.0))  # beside the body in the camera plane
     save_strip(imgs, out)
     print(out)
     return 0

@@ -25,8 +25,8 @@ class SceneConfig:
     ls_iterations: int = 8
     jacobian: Literal["dense", "sparse", "auto"] = "dense"
     cone: Literal["pyramidal", "elliptic"] = "pyramidal"
-    max_contact_points: int = -1  # MJX: keep the deepest N contacts per condim (-1: all)
-    max_geom_pairs: int = -1  # MJX: broad-phase cap of geom pairs per collision function
+    max_contact_points: int = 64  # MJX: keep the deepest N contacts per condim (-1: all)
+    max_geom_pairs: int = 16  # MJX: broad-phase cap of geom pairs per collision function (-1: all)
     humanoid: hum.HumanoidConfig = hum.HumanoidConfig()
     hull_caps: HullCaps = HullCaps()
 
