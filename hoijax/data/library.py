@@ -1,6 +1,6 @@
 """Motion library for jit: clips padded and stacked (clips x T_max), queried at any time.
 
-`reference_at(lib, clip_id, t)` interpolates root and body poses (lerp / slerp), hinge angles,
+`reference_at(lib, clip_id, t)` interpolates root and body poses (lerp / normalised lerp), hinge angles,
 velocities, the object pose and contacts (nearest frame) at time t seconds; it is pure and vmaps over
 (clip_id, t). `sample_start` draws (clip, start time) for reference state initialisation.
 """
@@ -76,10 +76,10 @@ def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibra
                          names=tuple(c.name for c in clips))
 
 
-def _slerp(q0, q1, w):
+def _nlerp(q0, q1, w):
     dot = jp.sum(q0 * q1, -1, keepdims=True)
     q1 = jp.where(dot < 0, -q1, q1)
-    return rot.quat_normalize((1 - w) * q0 + w * q1)  # nlerp: exact to O(angle^3) between 30 fps frames
+    return rot.quat_normalize((1 - w) * q0 + w * q1)  # close to slerp for the small angles between frames
 
 
 def reference_at(lib: MotionLibrary, clip_id, t) -> dict[str, jax.Array]:
@@ -90,7 +90,7 @@ def reference_at(lib: MotionLibrary, clip_id, t) -> dict[str, jax.Array]:
     w = f - i0
     near = jp.where(w < 0.5, i0, i1)
     lerp = lambda a: (1 - w) * a[clip_id, i0] + w * a[clip_id, i1]
-    slerp = lambda q: _slerp(q[clip_id, i0], q[clip_id, i1], w)
+    slerp = lambda q: _nlerp(q[clip_id, i0], q[clip_id, i1], w)
     return {
         "root_pos": lerp(lib.root_pos), "root_quat": slerp(lib.root_quat), "dof": lerp(lib.dof),
         "dof_vel": lerp(lib.dof_vel), "body_pos": lerp(lib.body_pos), "body_quat": slerp(lib.body_quat),

@@ -86,17 +86,13 @@ def procedural_prior(category: str, skel: Skeleton, extents: np.ndarray, fps: fl
     grasp_obj = grasp_points(ext, cat.hands, cat.object_name)
     # object: on the floor in front before the lift, its grasp centre carried to the hold point after
     centre = np.mean(list(grasp_obj.values()), 0)
-    obj_floor = np.array([cat.hold_forward + 0.05, 0.0, 0.5 * ext[2]])
+    obj_rest = np.array([cat.hold_forward, 0.0, 0.5 * ext[2]])  # on the floor in front, until the lift
     obj_hold = np.array([cat.hold_forward, 0.0, cat.hold_height]) - centre
-    start_lift = np.array([cat.hold_forward, 0.0, max(0.5 * ext[2], obj_floor[2])])
-    obj_pos = np.zeros((T, 3))
-    for t in range(T):
-        if t < n_reach:
-            obj_pos[t] = start_lift if category != "largetable_overhead" else obj_floor * [1, 1, 1]
-        else:
-            a = min(1.0, (t - n_reach) / max(n_lift, 1))
-            a = 0.5 - 0.5 * np.cos(np.pi * a)
-            obj_pos[t] = (1 - a) * obj_pos[n_reach - 1] + a * obj_hold
+    obj_pos = np.tile(obj_rest, (T, 1))
+    for t in range(n_reach, T):
+        a = min(1.0, (t - n_reach) / max(n_lift, 1))
+        a = 0.5 - 0.5 * np.cos(np.pi * a)
+        obj_pos[t] = (1 - a) * obj_rest + a * obj_hold
     obj_quat = np.tile([1.0, 0.0, 0.0, 0.0], (T, 1))
     # targets: legs and trunk at the standing pose, wrists at the grasp points (palm side slightly out)
     targets = np.broadcast_to(rest + root, (T, 52, 3)).copy()
