@@ -54,13 +54,14 @@ def contact_normal_forces(d) -> jax.Array:
 def body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
     """Per-body contact flags (52,) and normal force (52,), and hand-object contact flags.
 
-    Returns dict with: body_flags, body_force, object_contact (bool: any humanoid-object contact),
-    hand_object (2,) bool for left/right hand, object_floor (bool).
+    Returns dict with: body_flags (any contact), body_force, object_flags (52,) bool (contact with the
+    object: the meaning of the HOI clips' contact labels), object_contact (bool: any humanoid-object
+    contact), hand_object (2,) bool for left/right hand, object_floor (bool).
     """
     c = _contact(d)
     if c.dist.shape[0] == 0:
         z = jp.zeros(idx.nbody)
-        return dict(body_flags=z > 0, body_force=z, object_contact=jp.array(False),
+        return dict(body_flags=z > 0, body_force=z, object_flags=z > 0, object_contact=jp.array(False),
                     hand_object=jp.zeros(2, bool), object_floor=jp.array(False))
     force = contact_normal_forces(d)
     active = (c.dist < 0.0) | (force > 1e-6)
@@ -71,9 +72,10 @@ def body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
     is_obj = (gb == -2)
     hum_obj = active & (is_obj[:, 0] | is_obj[:, 1]) & ((gb[:, 0] >= 0) | (gb[:, 1] >= 0))
     hum_body = jp.where(gb[:, 0] >= 0, gb[:, 0], gb[:, 1])
+    obj_flags = seg(hum_obj.astype(jp.float32), jp.where(hum_obj, hum_body, -1)) > 0
     left = jp.isin(hum_body, jp.array([names.BODY_INDEX[b] for b in names.HAND_BODIES["L"]]))
     right = jp.isin(hum_body, jp.array([names.BODY_INDEX[b] for b in names.HAND_BODIES["R"]]))
     obj_floor = active & (is_obj[:, 0] | is_obj[:, 1]) & ((gb[:, 0] == -1) | (gb[:, 1] == -1))
-    return dict(body_flags=flags, body_force=bforce, object_contact=hum_obj.any(),
+    return dict(body_flags=flags, body_force=bforce, object_flags=obj_flags, object_contact=hum_obj.any(),
                 hand_object=jp.stack([(hum_obj & left).any(), (hum_obj & right).any()]),
                 object_floor=obj_floor.any())

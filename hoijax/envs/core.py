@@ -2,7 +2,8 @@
 
 An env is unbatched (`reset(rng) -> State`, `step(state, action) -> State`); batch it with
 jax.vmap at the edge. Tasks (imitation, composer) subclass `HumanoidEnv` and override the pure
-hooks `observation`, `reward_terms` and `termination`; the core's own task is "stay upright".
+hooks `observation`, `reward_terms` and `termination` (and `before_scoring` / `after_scoring` for state
+they carry in `info` between steps); the core's own task is "stay upright".
 """
 
 from __future__ import annotations
@@ -143,6 +144,14 @@ class HumanoidEnv:
     def termination(self, data: mjx.Data, info: dict) -> jax.Array:
         return data.xpos[self.body_ids[0], 2] < self.config.min_root_height
 
+    def before_scoring(self, data: mjx.Data, info: dict) -> dict:
+        """Per-step bookkeeping the reward and termination read (e.g. a contact-miss counter)."""
+        return info
+
+    def after_scoring(self, data: mjx.Data, info: dict) -> dict:
+        """Bookkeeping for the next step once this one is scored (e.g. velocities for finite differences)."""
+        return info
+
     # -- API -----------------------------------------------------------------------------------
     def pd_targets(self, action: jax.Array) -> jax.Array:
         return self._act_offset + self._act_scale * jp.clip(action, -1.0, 1.0)
@@ -177,10 +186,12 @@ class HumanoidEnv:
             if jp.issubdtype(new.dtype, jp.floating) else jp.where(bad, old, new), data, state.data)
         info = {**state.info, "step": state.info["step"] + 1,
                 "contacts": body_contacts(self.contact_index, data), "nan": bad}
+        info = self.before_scoring(data, info)
         terms = self.reward_terms(data, action, info)
         reward = sum(terms.values())
         done = self.termination(data, info) | bad | (info["step"] >= self.config.episode_length)
         metrics = {f"reward/{k}": v for k, v in terms.items()}
+        info = self.after_scoring(data, info)
         return state.replace(data=data, obs=self.observation(data, info),
                              reward=jp.where(bad, 0.0, reward), done=done.astype(jp.float32),
                              metrics=metrics, info=info)
