@@ -1,8 +1,13 @@
-"""Train (or resume) the full-body expert with PPO on the corpus pack (see hoijax/train/expert.py).
+"""Train (or resume) an expert with PPO (see hoijax/train/expert.py).
 
+Full-body expert (PHC role), on the corpus pack:
     python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz --run-dir runs/expert_full \
         --envs 4096 --minutes 8          # GPU (JAX_PLATFORMS=cuda); run again with the same --run-dir to resume
-    python experiments/train_expert.py --corpus ... --run-dir /tmp/smoke --envs 2 --horizon 4 --updates 1  # CPU
+HOI expert (InterMimic role), one object; write its clip pack where the data is, then train anywhere:
+    python experiments/train_expert.py pack-hoi --object largetable --out .devcarry/expert/hoi_largetable.npz
+    python experiments/train_expert.py --expert hoi --object largetable \
+        --pack .devcarry/expert/hoi_largetable.npz --run-dir runs/expert_hoi_largetable --envs 4096 --minutes 8
+CPU smoke: add --envs 2 --horizon 4 --updates 1.
 """
 
 from __future__ import annotations
@@ -13,33 +18,63 @@ import sys
 from pathlib import Path
 
 
+def _pack_hoi(argv) -> int:
+    p = argparse.ArgumentParser(prog="train_expert.py pack-hoi")
+    p.add_argument("--object", required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--split", default="train", choices=["train", "holdout"])
+    a = p.parse_args(argv)
+    from hoijax.data.clip import save_clip_pack
+    from hoijax.train.expert import hoi_clips
+
+    clips = hoi_clips(a.object, split=a.split)
+    save_clip_pack(a.out, clips)
+    print(f"{a.out}: {len(clips)} clips, {sum(c.num_frames for c in clips)} frames: {[c.name for c in clips]}")
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "pack-hoi":
+        return _pack_hoi(argv[1:])
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--corpus", type=Path, required=True)
+    p.add_argument("--expert", choices=["full_body", "hoi"], default="full_body")
+    p.add_argument("--corpus", type=Path, default=None, help="planner corpus pack (full_body)")
+    p.add_argument("--pack", type=Path, default=None, help="HOI clip pack from `pack-hoi` (hoi)")
+    p.add_argument("--object", default="largetable", help="the HOI expert's object (hoi)")
     p.add_argument("--run-dir", type=Path, required=True)
     p.add_argument("--envs", type=int, default=4096)
     p.add_argument("--horizon", type=int, default=32)
     p.add_argument("--minibatches", type=int, default=4)
     p.add_argument("--updates", type=int, default=10_000)
     p.add_argument("--minutes", type=float, default=None)
-    p.add_argument("--hands", choices=["rigid", "articulated"], default="rigid")
+    p.add_argument("--hands", choices=["rigid", "articulated"], default=None,
+                   help="default: rigid for full_body, articulated for hoi")
     p.add_argument("--ckpt-every", type=int, default=20)
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process / multi-host runs)")
     p.add_argument("--num-processes", type=int, default=1)
     p.add_argument("--process-id", type=int, default=0)
     a = p.parse_args(argv)
+    if a.expert == "full_body" and a.corpus is None:
+        p.error("--expert full_body needs --corpus")
+    if a.expert == "hoi" and a.pack is None:
+        p.error("--expert hoi needs --pack (write one with `pack-hoi`)")
     if a.coordinator:
         import jax
 
         jax.distributed.initialize(coordinator_address=a.coordinator, num_processes=a.num_processes,
                                    process_id=a.process_id)
-    from hoijax.train.expert import ExpertRunConfig, train_full_body
+    from hoijax.train.expert import ExpertRunConfig, train_full_body, train_hoi
     from hoijax.train.ppo import PPOConfig
 
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches)
-    cfg = ExpertRunConfig(hands=a.hands, ppo=ppo, ckpt_every=a.ckpt_every)
-    train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes,
-                    log=lambda m: print(m, flush=True))
+    hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
+    cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every)
+    log = lambda m: print(m, flush=True)
+    if a.expert == "full_body":
+        train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log)
+    else:
+        train_hoi(a.run_dir, a.pack, a.object, cfg, updates=a.updates, minutes=a.minutes, log=log)
     return 0
 
 

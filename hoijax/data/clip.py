@@ -182,3 +182,49 @@ def angular_velocity(q: np.ndarray, fps: float) -> np.ndarray:
     axis_angle = 2.0 * dq[..., 1:] * (np.arccos(np.clip(dq[..., :1], -1, 1)) /
                                       np.maximum(np.sqrt(1 - np.clip(dq[..., :1] ** 2, 0, 1)), 1e-8))
     return axis_angle / dt
+
+
+# -- packs: many clips in one .npz (a GPU run carries one file instead of the raw data) -----------------
+_PACK_FIELDS = ("root_pos", "root_quat", "dof", "body_contact", "object_contact", "object_pos", "object_quat")
+
+
+def save_clip_pack(path, clips: list[MotionClip]) -> None:
+    """Write clips (frames concatenated, starts and lengths stored) to one .npz, atomically."""
+    from hoijax.atomic import savez
+
+    if not clips:
+        raise ValueError("save_clip_pack needs at least one clip")
+    fps = {c.fps for c in clips}
+    if len(fps) != 1:
+        raise ValueError(f"clips have different fps {sorted(fps)}: resample them first")
+    cols = {k: [] for k in _PACK_FIELDS}
+    for c in clips:
+        T = c.num_frames
+        cols["object_pos"].append(np.zeros((T, 3), np.float32) if c.object_pos is None else c.object_pos)
+        cols["object_quat"].append(np.tile(np.float32([1, 0, 0, 0]), (T, 1)) if c.object_quat is None
+                                   else c.object_quat)
+        for k in _PACK_FIELDS[:5]:
+            cols[k].append(np.asarray(getattr(c, k)))
+    length = np.array([c.num_frames for c in clips])
+    savez(path, **{k: np.concatenate(v) for k, v in cols.items()}, length=length,
+          start=np.concatenate([[0], np.cumsum(length)[:-1]]), fps=np.float32(clips[0].fps),
+          names=np.array([c.name for c in clips]), texts=np.array([c.text for c in clips]),
+          object_names=np.array([c.object_name or "" for c in clips]),
+          has_object=np.array([c.has_object for c in clips]))
+
+
+def load_clip_pack(path) -> list[MotionClip]:
+    """The clips of a pack written by save_clip_pack."""
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    clips = []
+    for i, name in enumerate(map(str, d["names"])):
+        s, n = int(d["start"][i]), int(d["length"][i])
+        cut = {k: d[k][s:s + n] for k in _PACK_FIELDS}
+        has = bool(d["has_object"][i])
+        clips.append(from_arrays(name, float(d["fps"]), cut["root_pos"], cut["root_quat"], cut["dof"],
+                                 text=str(d["texts"][i]), object_name=str(d["object_names"][i]) or None,
+                                 object_pos=cut["object_pos"] if has else None,
+                                 object_quat=cut["object_quat"] if has else None,
+                                 body_contact=cut["body_contact"], object_contact=cut["object_contact"]))
+    return clips

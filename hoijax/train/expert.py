@@ -1,11 +1,13 @@
-"""Training the full-body (PHC-role) expert: motion library from the corpus, PPO, resumable runs.
+"""Training the two experts with PPO: full-body (PHC role) from the corpus, HOI (InterMimic role) per object.
 
 The library is decoded from the planner's corpus (corpus.py: every retargeted clip and its mirror as
 features), so a GPU run carries one 17 MiB pack instead of the raw data. Clips split per source into
 train and held-out (every 10th clip pair by name, a clip and its mirror together). The expert trains on the
 rigid-hands model by default (it moves no fingers; nv 75 instead of 165) and is verified later in the
-153-DoF env. A run directory holds `ppo.*` checkpoint shards (policy, value, normaliser, optimizer, PRNG
-key, counters; not the env state: envs re-initialise on resume) and `log.jsonl`.
+153-DoF env. The HOI expert (InterMimic's role) trains per object on OMOMO clips of that object and the
+procedural priors of its categories (`hoi_clips`, carried to a GPU as one clip pack). A run directory
+holds `ppo.*` checkpoint shards (policy, value, normaliser, optimizer, PRNG key, counters; not the env
+state: envs re-initialise on resume) and `log.jsonl`.
 """
 
 from __future__ import annotations
@@ -84,9 +86,55 @@ def make_env(lib: MotionLibrary, hands: str = "rigid"):
     return ImitationEnv(lib, ImitationConfig(env=EnvConfig(object_name=None, scene=scene)))
 
 
+def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "train",
+              procedural: bool = True) -> list:
+    """The HOI expert's clips for one object: OMOMO_retarget_all clips of it (split by `split_of`) plus,
+    for the training split, the procedural priors of the object's interaction categories."""
+    from hoijax.data import omomo
+
+    clips = []
+    try:
+        names_ = [n for n in omomo.clip_names(root) if n.split("_")[1] == object_name
+                  and (split is None or split_of(n) == split)]
+        clips = omomo.load_clips(names_, root) if names_ else []
+    except FileNotFoundError:
+        pass  # no OMOMO data on this machine: procedural priors only
+    if procedural and split != "holdout":
+        from hoijax.assets.objects import load_object
+        from hoijax.body.skeleton import fitted_skeleton
+        from hoijax.data.procedural import CATEGORIES, CATEGORY, procedural_prior
+
+        obj = load_object(object_name, root)
+        for c in CATEGORIES:
+            if CATEGORY[c].object_name == object_name:
+                clip = procedural_prior(c, fitted_skeleton(), obj.extents, obj=obj)
+                clips.append(dataclasses.replace(clip, name=f"procedural_{c}"))
+    if not clips:
+        raise ValueError(f"no HOI clips for object {object_name!r} (split {split})")
+    return clips
+
+
+def make_hoi_env(lib: MotionLibrary, object_name: str):
+    from hoijax.envs.core import EnvConfig
+    from hoijax.envs.hoi import HOIConfig, HOIImitationEnv
+
+    return HOIImitationEnv(lib, HOIConfig(env=EnvConfig(object_name=object_name)))
+
+
+def _weights(s: PPOState) -> dict:
+    """What a policy needs (and a resume needs, less the optimizer): a third of `_saved`'s bytes."""
+    return {"policy": s.policy, "value": s.value, "norm": s.norm, "key": s.key, "updates": s.updates,
+            "env_steps": s.env_steps}
+
+
 def _saved(s: PPOState) -> dict:
-    return {"policy": s.policy, "value": s.value, "norm": s.norm, "opt_state": s.opt_state, "key": s.key,
-            "updates": s.updates, "env_steps": s.env_steps}
+    return {**_weights(s), "opt_state": s.opt_state}
+
+
+def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
+    """Both checkpoints of a run: `ppo` (everything) and `weights` (no optimizer; what a GPU call brings back)."""
+    checkpoint.save(run_dir, "ppo", _saved(s), meta)
+    checkpoint.save(run_dir, "weights", _weights(s), meta)
 
 
 def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRunConfig(), updates: int = 10_000,
@@ -95,14 +143,40 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
     With more than one device (local or across jax.distributed processes) the env batch is split over
     all of them (`ppo.env_mesh`); only process 0 writes checkpoints and logs."""
     from hoijax.body.skeleton import fitted_skeleton
+
+    t_build = time.perf_counter()
+    clips = clips_from_corpus(corpus)
+    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands)
+    return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
+                        t_build)
+
+
+HOI_RUN = ExpertRunConfig(hands="articulated")
+
+
+def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig = HOI_RUN,
+              updates: int = 10_000, minutes: float | None = None, seed: int = 0, log=print, mesh=None):
+    """PPO on the HOI imitation env of one object, on the clips of a pack (`save_clip_pack`); resumable."""
+    from hoijax.body.skeleton import fitted_skeleton
+    from hoijax.data.clip import load_clip_pack
+
+    t_build = time.perf_counter()
+    clips = [c for c in load_clip_pack(pack) if c.object_name == object_name]
+    if not clips:
+        raise ValueError(f"pack {pack} holds no clips of object {object_name!r}")
+    env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name)
+    return train_expert(run_dir, env, [c.name for c in clips], cfg, f"hoi_{object_name}", updates, minutes, seed,
+                        log, mesh, t_build)
+
+
+def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig, kind: str, updates: int,
+                 minutes: float | None, seed: int = 0, log=print, mesh=None, t_build: float | None = None):
+    """The PPO loop shared by both experts: resume, update, log every update, checkpoint every ckpt_every."""
     from hoijax.experts.policy import PolicyConfig
 
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    t_build = time.perf_counter()
-    clips = clips_from_corpus(corpus)
-    lib = build_library(clips, fitted_skeleton().offsets)
-    env = make_env(lib, cfg.hands)
+    t_build = time.perf_counter() if t_build is None else t_build
     pcfg = PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=cfg.hidden,
                         activation="silu")
     if mesh is None and jax.device_count() > 1:
@@ -116,10 +190,14 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
         saved, _ = checkpoint.restore(run_dir, "ppo", _saved(s))
         s = s.replace(**saved)
         log(f"[expert] resumed {run_dir} at update {int(s.updates)}")
-    log(f"[expert] {len(clips)} clips, {lib.length.sum()} frames, obs {pcfg.obs_size}, act {pcfg.action_size}, "
-        f"envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
-    meta = {"config": json.loads(json.dumps(dataclasses.asdict(cfg))), "policy": dataclasses.asdict(pcfg),
-            "clips": [c.name for c in clips]}
+    elif checkpoint.exists(run_dir, "weights"):  # brought back without the optimizer: Adam starts afresh
+        saved, _ = checkpoint.restore(run_dir, "weights", _weights(s))
+        s = s.replace(**saved)
+        log(f"[expert] resumed {run_dir} from weights at update {int(s.updates)} (fresh optimizer state)")
+    log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
+        f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
+    meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
+            "policy": dataclasses.asdict(pcfg), "clips": list(clip_names)}
     t0 = last = time.perf_counter()
     with open(run_dir / "log.jsonl", "a") as logf:
         while int(s.updates) < updates:
@@ -135,11 +213,11 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
                 logf.flush()
                 log(f"[expert] {json.dumps(row)}")
             if int(s.updates) % cfg.ckpt_every == 0 and writer:
-                checkpoint.save(run_dir, "ppo", _saved(s), meta)
+                save_run(run_dir, s, meta)
             if minutes is not None and now - t0 > 60 * minutes:
                 break
     if writer:
-        checkpoint.save(run_dir, "ppo", _saved(s), meta)
+        save_run(run_dir, s, meta)
     return s, env, pcfg
 
 
