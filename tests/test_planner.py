@@ -1,5 +1,6 @@
 """The planner end to end on a tiny model: corpus -> training (resumable) -> export -> plan (eq. 1-3)."""
 
+import shutil
 
 import jax
 import jax.numpy as jp
@@ -79,6 +80,18 @@ def test_training_resumes_exactly_and_exports(tmp_path, corpus_path):
     cfg, params, norm = TR.load_planner(out)
     assert cfg == TINY and (out / "loss.png").exists() and (out / "manifest.json").exists()
     for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(s_b.ema), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # a run brought back without its optimizer moments (weights.* only) restores params and EMA exactly
+    light = tmp_path / "c"
+    light.mkdir()
+    for f in resumed.glob("weights*"):
+        shutil.copy(f, light / f.name)
+    fresh = TR.init_state(TINY, jax.random.PRNGKey(7))
+    s_c, _ = TR.restore_state(light, fresh)
+    assert int(s_c.step) == 4
+    for a, b in zip(jax.tree.leaves((s_c.params, s_c.ema)), jax.tree.leaves((s_b.params, s_b.ema)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(jax.tree.leaves(s_c.opt_state), jax.tree.leaves(fresh.opt_state), strict=True):
         np.testing.assert_array_equal(a, b)
 
 

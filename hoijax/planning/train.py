@@ -7,8 +7,9 @@ Features are normalised per column by the corpus mean/std (stored with the check
 
 A run lives in one directory: `state.*.msgpack` shards + `state.index.json` (params, EMA, optimizer
 moments, step, PRNG key, normaliser; train/checkpoint, written every `ckpt_every` steps and at the end,
-each file under 16 MiB so it can come back from a GPU call) and `log.jsonl` (loss per `log_every` steps), so it
-stops at any moment and continues later, on another machine, from its last checkpoint.
+each file under 16 MiB so it can come back from a GPU call), `weights.*` (the same less the optimizer
+moments: half the bytes; a run resumes from it with a fresh optimizer) and `log.jsonl` (loss per
+`log_every` steps), so it stops at any moment and continues later, on another machine.
 """
 
 from __future__ import annotations
@@ -175,19 +176,32 @@ def make_update(cfg: PlannerConfig, corpus: Corpus, norm: dict):
 
 def save_state(run_dir: Path, state: TrainState, norm: dict, cfg: PlannerConfig,
                corpus: dict | None = None) -> None:
-    """The resumable state (train/checkpoint shards, each under 16 MiB) + config.json."""
-    checkpoint.save(run_dir, "state", {"state": jax.device_get(state), "norm": norm}, {"corpus": corpus or {}})
+    """The resumable state (train/checkpoint shards, each under 16 MiB) + config.json; also `weights`, the
+    same less the optimizer (half the bytes: what a GPU call brings back)."""
+    state = jax.device_get(state)
+    checkpoint.save(run_dir, "state", {"state": state, "norm": norm}, {"corpus": corpus or {}})
+    checkpoint.save(run_dir, "weights", {"weights": _weights(state), "norm": norm}, {"corpus": corpus or {}})
     write_bytes(Path(run_dir) / "config.json", json.dumps(config_dict(cfg), indent=1).encode())
 
 
 def restore_state(run_dir: Path, template: TrainState) -> tuple[TrainState, dict] | None:
-    """(state, normaliser) from run_dir, or None when it holds no state."""
-    if not checkpoint.exists(run_dir, "state"):
-        return None
+    """(state, normaliser) from run_dir, or None when it holds no state. A run that holds only `weights`
+    resumes with the template's (fresh) optimizer state."""
     nfeats = template.params["input_proj"]["kernel"].shape[0]
     norm0 = {"mean": np.zeros(nfeats, np.float32), "std": np.zeros(nfeats, np.float32)}
-    tree, _ = checkpoint.restore(run_dir, "state", {"state": template, "norm": norm0})
-    return tree["state"], {k: np.asarray(v) for k, v in tree["norm"].items()}
+    if checkpoint.exists(run_dir, "state"):
+        tree, _ = checkpoint.restore(run_dir, "state", {"state": template, "norm": norm0})
+        state = tree["state"]
+    elif checkpoint.exists(run_dir, "weights"):
+        tree, _ = checkpoint.restore(run_dir, "weights", {"weights": _weights(template), "norm": norm0})
+        state = template.replace(**tree["weights"])
+    else:
+        return None
+    return state, {k: np.asarray(v) for k, v in tree["norm"].items()}
+
+
+def _weights(state: TrainState) -> dict:
+    return {"params": state.params, "ema": state.ema, "step": state.step, "key": state.key}
 
 
 def config_dict(cfg: PlannerConfig) -> dict:
@@ -274,14 +288,15 @@ def export_checkpoint(run_dir: Path, out_dir: Path, card: str, extra: dict | Non
     cfg = config_from_dict(json.loads((run_dir / "config.json").read_text()))
     restored = restore_state(run_dir, init_state(cfg, jax.random.PRNGKey(0)))
     if restored is None:
-        raise FileNotFoundError(f"{run_dir} has no saved state (state.index.json) to export")
+        raise FileNotFoundError(f"{run_dir} has no saved state (state.index.json or weights.index.json) to export")
     state, norm = restored
     blob = {"params": serialization.to_state_dict(jax.device_get(state.ema)),
             "norm": {k: np.asarray(v) for k, v in norm.items()}, "config": json.dumps(config_dict(cfg))}
     write_bytes(out_dir / "planner.msgpack", serialization.msgpack_serialize(blob))
     rows = read_log(run_dir)
     plot_loss(rows, out_dir / "loss.png", f"planner denoiser, {int(state.step)} steps ({card})")
-    corpus = json.loads((run_dir / "state.index.json").read_text())["meta"].get("corpus", {})
+    index = next(p for p in (run_dir / "state.index.json", run_dir / "weights.index.json") if p.exists())
+    corpus = json.loads(index.read_text())["meta"].get("corpus", {})
     manifest = {"model": "MDM-style trans_enc denoiser (hoijax.planning.denoiser), EMA weights",
                 "steps": int(state.step), "params": int(sum(np.size(a) for a in jax.tree.leaves(state.ema))),
                 "final_loss_mean_last_10": float(np.mean([r["loss"] for r in rows[-10:]])) if rows else None,
