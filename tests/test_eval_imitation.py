@@ -35,3 +35,66 @@ def test_pd_tracking_cannot_fly(model):
     assert not r.success and r.duration_s < 0.6  # 0.25 m behind after ~0.3 s
     s = summarize([r, r])
     assert s["success_rate"] == 0.0 and s["clips"] == 2
+
+
+def test_object_rule_on_a_real_hoi_clip(data_root):
+    """The object starts at its reference pose; an object the controller cannot hold fails the HOI rule."""
+    from hoijax.assets.objects import load_object
+    from hoijax.data import omomo
+    from hoijax.data.clip import crop
+    from hoijax.eval.imitation import HOI_RULE, object_reference_state
+
+    clip = crop(omomo.load_clips(["sub2_largetable_000"], root=data_root)[0], 60, 150)
+    m = build_model("largetable")
+    pts = load_object("largetable", data_root).surface_points
+    import mujoco
+
+    d = mujoco.MjData(m)
+    object_reference_state(m, d, clip, 0)
+    oid = m.body("object").id
+    np.testing.assert_allclose(d.xpos[oid], np.asarray(clip.object_pos[0]), atol=1e-6)
+    # PD tracking of the body only: the table is carried at first, then falls or lags past 0.3 m
+    r = evaluate_clip(m, clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
+                      rule=HOI_RULE, object_points=pts)
+    assert 0.0 < r.duration_s < 89 / 30 and not r.success
+    with pytest.raises(ValueError, match="judges the object"):
+        evaluate_clip(build_model(None), clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
+                      rule=HOI_RULE, object_points=pts)
+
+
+def test_policy_controller_sees_what_the_mjx_env_sees():
+    """The MuJoCo C observation (same pure functions, MjData fields) equals the MJX env's at one state."""
+    import jax
+    import mujoco
+
+    from hoijax.data.library import build_library
+    from hoijax.envs.imitation import ImitationEnv
+    from hoijax.eval.imitation import mj_view, policy_controller
+    from hoijax.experts.policy import PolicyConfig, init_policy
+
+    T = 40
+    t = np.arange(T) / 30.0
+    root = np.stack([0.8 * t, 0 * t, 0.93 + 0.02 * np.sin(4 * t)], -1)
+    dof = np.zeros((T, 153), np.float32)
+    from hoijax.body import names
+
+    dof[:, names.BODY_DOF] = 0.2 * np.sin(3 * t[:, None] + np.arange(63)[None])
+    clip = from_arrays("wave", 30.0, root, np.tile([1.0, 0, 0, 0], (T, 1)), dof)
+    env = ImitationEnv(build_library([clip], fitted_skeleton().offsets))
+    s = jax.jit(env.reset)(jax.random.PRNGKey(1))
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = np.asarray(s.data.qpos), np.asarray(s.data.qvel)
+    mujoco.mj_forward(m, d)
+    obs_c = jax.jit(env.observation)(mj_view(d), s.info)
+    np.testing.assert_allclose(np.asarray(obs_c), np.asarray(s.obs), atol=2e-4)
+    # a (random) policy plays through evaluate_clip and gives PD targets inside the joint ranges
+    pcfg = PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=(32,))
+    policy, norm = init_policy(jax.random.PRNGKey(0), pcfg)
+    act = policy_controller(env, pcfg, policy, norm)(m, clip)
+    ctrl = act(0, d)
+    lo, hi = m.actuator_ctrlrange.T if m.actuator_ctrlrange.any() else m.jnt_range[m.actuator_trnid[:, 0]].T
+    assert ctrl.shape == (m.nu,) and np.all(ctrl >= lo - 1e-5) and np.all(ctrl <= hi + 1e-5)
+    r = evaluate_clip(m, clip, fitted_skeleton().offsets, policy_controller(env, pcfg, policy, norm),
+                      SceneConfig().n_substeps)
+    assert r.frames == T and np.isfinite(r.duration_s)

@@ -79,3 +79,32 @@ def body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
     return dict(body_flags=flags, body_force=bforce, object_flags=obj_flags, object_contact=hum_obj.any(),
                 hand_object=jp.stack([(hum_obj & left).any(), (hum_obj & right).any()]),
                 object_floor=obj_floor.any())
+
+
+def mujoco_body_contacts(idx: ContactIndex, m: mujoco.MjModel, d: mujoco.MjData) -> dict[str, np.ndarray]:
+    """`body_contacts` from plain MuJoCo (C) data: the same dict, as numpy arrays."""
+    flags, force, obj_flags = np.zeros(idx.nbody, bool), np.zeros(idx.nbody), np.zeros(idx.nbody, bool)
+    hand_object, object_floor = np.zeros(2, bool), False
+    left = {names.BODY_INDEX[b] for b in names.HAND_BODIES["L"]}
+    right = {names.BODY_INDEX[b] for b in names.HAND_BODIES["R"]}
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        mujoco.mj_contactForce(m, d, i, f6)
+        if not (c.dist < 0.0 or f6[0] > 1e-6):
+            continue
+        b1, b2 = idx.geom_body[c.geom1], idx.geom_body[c.geom2]
+        for b in (b1, b2):
+            if b >= 0:
+                flags[b] = True
+                force[b] += f6[0]
+        if -2 in (b1, b2):
+            other = b2 if b1 == -2 else b1
+            if other >= 0:
+                obj_flags[other] = True
+                hand_object[0] |= other in left
+                hand_object[1] |= other in right
+            elif other == -1:
+                object_floor = True
+    return dict(body_flags=flags, body_force=force, object_flags=obj_flags, object_contact=bool(obj_flags.any()),
+                hand_object=hand_object, object_floor=object_floor)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -61,26 +62,130 @@ def pd_tracking(m: mujoco.MjModel, clip: MotionClip) -> Callable[[int, mujoco.Mj
     return lambda n, d: dof[min(n + 1, len(dof) - 1), act_dof]
 
 
+@dataclasses.dataclass(frozen=True)
+class SuccessRule:
+    """When a clip counts as failed: PHC's rule (any tracked body > 0.25 m) for the full-body expert;
+    InterMimic's terminations (mean body error > 0.5 m, root below 0.3 m) plus the object more than 0.3 m
+    (mean over its surface points) from its reference for the HOI expert."""
+
+    body_reduce: str = "max"  # "max" (PHC) or "mean" (InterMimic) over the tracked bodies
+    max_body_error: float = 0.25
+    min_root_height: float = 0.0
+    max_object_error: float | None = None  # m; None: the object is not judged
+
+
+PHC_RULE = SuccessRule()
+HOI_RULE = SuccessRule("mean", 0.5, 0.3, 0.3)
+
+
+def _object_joint(m: mujoco.MjModel):
+    from hoijax.assets.scene import OBJECT_BODY
+
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY) < 0:
+        return None
+    b = m.body(OBJECT_BODY)
+    return b.id, int(m.jnt_qposadr[b.jntadr[0]]), int(m.jnt_dofadr[b.jntadr[0]])
+
+
+def object_reference_state(m: mujoco.MjModel, d: mujoco.MjData, clip: MotionClip, n: int) -> None:
+    """Put the scene object at the clip's object pose of frame n (velocities by finite differences)."""
+    _, qadr, vadr = _object_joint(m)
+    pos, quat = np.asarray(clip.object_pos), np.asarray(clip.object_quat)
+    d.qpos[qadr:qadr + 3], d.qpos[qadr + 3:qadr + 7] = pos[n], quat[n]
+    n1 = min(n + 1, clip.num_frames - 1)
+    n0 = n1 - 1 if n1 > 0 else 0
+    d.qvel[vadr:vadr + 3] = (pos[n1] - pos[n0]) * clip.fps
+    dq = rot.quat_mul(quat[n1], rot.quat_conj(quat[n0]))
+    w = np.asarray(rot.quat_to_axis_angle(dq)) * clip.fps
+    d.qvel[vadr + 3:vadr + 6] = np.asarray(rot.quat_rotate(rot.quat_conj(quat[n]), w))
+    mujoco.mj_forward(m, d)
+
+
 def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_substeps: int,
-                  max_distance: float = 0.25) -> ClipResult:
-    """Play `clip` under `controller(m, clip) -> act(n, d)` in MuJoCo C; see the module docstring."""
+                  max_distance: float = 0.25, rule: SuccessRule | None = None, object_points=None) -> ClipResult:
+    """Play `clip` under `controller(m, clip) -> act(n, d)` in MuJoCo C; see the module docstring.
+    With an object in the model and the clip, the object starts at its reference pose too; `rule`
+    (default PHC's with `max_distance`) says when the clip has failed."""
+    rule = rule or dataclasses.replace(PHC_RULE, max_body_error=max_distance)
     kin = kinematics(clip, offsets)
     d = mujoco.MjData(m)
     reference_state(m, d, clip, kin, 0)
+    obj = _object_joint(m) if clip.has_object else None
+    if obj is not None:
+        object_reference_state(m, d, clip, 0)
+    if rule.max_object_error is not None and (obj is None or object_points is None):
+        raise ValueError(f"clip {clip.name}: the rule judges the object, but the model or clip has none "
+                         "(or no object_points were given)")
     act = controller(m, clip)
     body_ids = np.array([m.body(b).id for b in names.BODY_NAMES])
     errs, n_done = [], 0
+    pts = None if object_points is None else np.asarray(object_points)
     for n in range(clip.num_frames - 1):
         d.ctrl[:] = act(n, d)
         mujoco.mj_step(m, d, nstep=n_substeps)
         dist = np.linalg.norm(d.xpos[body_ids][TRACKED] - kin.body_pos[n + 1, TRACKED], axis=-1)
-        if not np.all(np.isfinite(dist)) or dist.max() > max_distance:
+        body_err = dist.max() if rule.body_reduce == "max" else dist.mean()
+        failed = not np.all(np.isfinite(dist)) or body_err > rule.max_body_error or \
+            d.xpos[body_ids[0], 2] < rule.min_root_height
+        if rule.max_object_error is not None:
+            R_sim = d.xmat[obj[0]].reshape(3, 3)
+            R_ref = np.asarray(rot.quat_to_mat(np.asarray(clip.object_quat[n + 1])))
+            o_err = np.linalg.norm(pts @ R_sim.T + d.xpos[obj[0]] - (pts @ R_ref.T + clip.object_pos[n + 1]),
+                                   axis=-1).mean()
+            failed = failed or not np.isfinite(o_err) or o_err > rule.max_object_error
+        if failed:
             break
         errs.append(dist.mean())
         n_done = n + 1
     ok = n_done == clip.num_frames - 1
     return ClipResult(clip.name, ok, 1000.0 * float(np.mean(errs)) if errs else float("nan"),
                       n_done / clip.fps, clip.num_frames)
+
+
+class _MjView(NamedTuple):
+    """The MjData fields the envs' observation functions read, as a pytree a jitted function takes."""
+
+    xpos: np.ndarray
+    xquat: np.ndarray
+    cvel: np.ndarray
+    subtree_com: np.ndarray
+    qvel: np.ndarray
+
+
+def mj_view(d: mujoco.MjData) -> _MjView:
+    return _MjView(d.xpos.copy(), d.xquat.copy(), d.cvel.copy(), d.subtree_com.copy(), d.qvel.copy())
+
+
+def policy_controller(env, pcfg, policy, norm):
+    """Controller for `evaluate_clip`: the expert's deterministic action from the env's own observation
+    of the MuJoCo C state (the same pure functions as in MJX training), mapped to PD targets by the env.
+    Play it on `env.mj_model`."""
+    import jax
+    import jax.numpy as jp
+
+    from hoijax.body.skeleton import fitted_skeleton
+    from hoijax.data.library import build_library
+    from hoijax.envs.contacts import mujoco_body_contacts
+    from hoijax.experts.policy import apply_policy
+
+    @jax.jit
+    def act_fn(lib, view, info):
+        obs = env.bind(lib).observation(view, info)
+        a, _ = apply_policy(policy, norm, obs, True, jax.random.PRNGKey(0), pcfg)
+        return env.pd_targets(a)
+
+    def controller(m, clip):
+        lib = build_library([clip], fitted_skeleton().offsets)
+
+        def act(n, d):
+            c = mujoco_body_contacts(env.contact_index, m, d)
+            info = {"clip": jp.zeros((), jp.int32), "t0": jp.zeros(()), "step": jp.asarray(n, jp.int32),
+                    "contacts": {k: jp.asarray(v) for k, v in c.items()}}
+            return np.asarray(act_fn(lib, mj_view(d), info))
+
+        return act
+
+    return controller
 
 
 def summarize(results: list[ClipResult]) -> dict:

@@ -1,0 +1,126 @@
+"""Shipped expert checkpoints: export a PPO run to `data/checkpoints/<name>/`, load it back.
+
+A checkpoint folder holds `policy.msgpack` (policy params, observation normaliser, PolicyConfig) and
+`manifest.json` (expert kind, observation/action layout versions, training clips, PPO updates and
+env steps, metrics, date, card; `trained` says whether PPO ran at all) and `curve.png` (the learning
+curve of the run). `load_expert` refuses a folder whose layout versions differ from this code's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+from flax import serialization
+
+from hoijax.atomic import write_bytes
+from hoijax.experts.policy import Normalizer, PolicyConfig, init_policy
+
+#: Bump when an observation or action layout changes: old checkpoints then fail to load, loudly.
+LAYOUT = {"full_body": {"obs": "phc-v6-heading-22bodies/1", "action": "63-body-pd-targets/1"},
+          "hoi": {"obs": "intermimic-3198/1", "action": "153-pd-targets/1"}}
+CHECKPOINTS = Path(__file__).resolve().parents[2] / "data" / "checkpoints"
+
+
+def expert_family(kind: str) -> str:
+    """'full_body' or 'hoi' from a run's expert kind ('full_body', 'hoi_largetable', ...)."""
+    fam = "hoi" if kind.startswith("hoi") else kind
+    if fam not in LAYOUT:
+        raise ValueError(f"unknown expert kind {kind!r}; expected full_body or hoi_<object>")
+    return fam
+
+
+def _policy_config(d: dict) -> PolicyConfig:
+    d = dict(d)
+    d["hidden"], d["log_std_bounds"] = tuple(d["hidden"]), tuple(d["log_std_bounds"])
+    return PolicyConfig(**d)
+
+
+def plot_curve(rows: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
+    x = [r["env_steps"] / 1e6 for r in rows]
+    for key, a in (("reward", ax[0]), ("done_frac", ax[1])):
+        ys = [r.get(key, np.nan) for r in rows]
+        a.plot(x, ys, lw=1)
+        a.set_xlabel("env steps (M)")
+        a.set_ylabel(key)
+        a.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes(path, buf.getvalue())
+
+
+def _with_rate(rows: list[dict]) -> list[dict]:
+    """Log rows with the env steps each update simulated (the difference of the running count)."""
+    out, prev = [], 0
+    for r in rows:
+        n = r["env_steps"] - prev
+        prev = r["env_steps"]
+        if n > 0 and r.get("steps_per_s", 0) > 0:
+            out.append({**r, "env_steps_per_update": n})
+    return out
+
+
+def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None = None) -> Path:
+    """Write the shippable policy of a run (its `weights` or `ppo` checkpoint) with manifest and curve."""
+    from hoijax.train import checkpoint
+
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    name = "weights" if checkpoint.exists(run_dir, "weights") else "ppo"
+    if not checkpoint.exists(run_dir, name):
+        raise FileNotFoundError(f"{run_dir} holds no expert checkpoint (weights.index.json or ppo.index.json)")
+    meta = json.loads((run_dir / f"{name}.index.json").read_text())["meta"]
+    pcfg = _policy_config(meta["policy"])
+    policy, norm = init_policy(jax.random.PRNGKey(0), pcfg)
+    tree, _ = checkpoint.restore(run_dir, name, {"policy": policy, "norm": norm, "updates": np.zeros((), np.int32),
+                                                 "env_steps": np.zeros((), np.float32)})
+    kind = meta["expert"]
+    rows = [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines() if x.strip()] \
+        if (run_dir / "log.jsonl").exists() else []
+    blob = {"policy": serialization.to_state_dict(jax.device_get(tree["policy"])),
+            "norm": {k: np.asarray(getattr(tree["norm"], k)) for k in ("mean", "var", "count")},
+            "config": json.dumps(dataclasses.asdict(pcfg))}
+    write_bytes(out_dir / "policy.msgpack", serialization.msgpack_serialize(blob))
+    updates, env_steps = int(tree["updates"]), int(tree["env_steps"])
+    if rows:
+        title = f"{kind}: {updates} PPO updates, {env_steps / 1e6:.1f} M steps ({card})"
+        plot_curve(rows, out_dir / "curve.png", title)
+    wall = sum(r["env_steps_per_update"] / r["steps_per_s"] for r in _with_rate(rows))
+    manifest = {"expert": kind, "layout": LAYOUT[expert_family(kind)], "policy": dataclasses.asdict(pcfg),
+                "trained": updates > 0, "ppo_updates": updates, "env_steps": env_steps,
+                "train_wall_s": round(float(wall), 1),
+                "clips": meta.get("clips", []), "run_config": meta.get("config", {}),
+                "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card}
+    write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
+    return out_dir
+
+
+def load_expert(path: Path) -> tuple[PolicyConfig, dict, Normalizer, dict]:
+    """(PolicyConfig, policy params, normaliser, manifest) of a shipped checkpoint folder."""
+    path = Path(path)
+    if not (path / "policy.msgpack").exists():
+        raise FileNotFoundError(f"no expert checkpoint at {path} (policy.msgpack missing)")
+    manifest = json.loads((path / "manifest.json").read_text())
+    fam = expert_family(manifest["expert"])
+    if manifest["layout"] != LAYOUT[fam]:
+        raise ValueError(f"{path}: layout {manifest['layout']} differs from this code's {LAYOUT[fam]}")
+    blob = serialization.msgpack_restore((path / "policy.msgpack").read_bytes())
+    pcfg = _policy_config(json.loads(blob["config"]))
+    template, _ = init_policy(jax.random.PRNGKey(0), pcfg)
+    policy = serialization.from_state_dict(template, blob["policy"])
+    n = blob["norm"]
+    return pcfg, policy, Normalizer(np.asarray(n["mean"]), np.asarray(n["var"]), np.asarray(n["count"])), manifest
