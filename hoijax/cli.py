@@ -182,26 +182,57 @@ def _plan(args) -> int:
 
 def _eval_expert(args) -> int:
     import dataclasses
+    from pathlib import Path
+
+    import numpy as np
 
     from hoijax.assets.humanoid import HumanoidConfig
     from hoijax.assets.scene import SceneConfig, build_model
     from hoijax.body.skeleton import fitted_skeleton
-    from hoijax.eval.imitation import ClipResult, evaluate_clip, pd_tracking, summarize
+    from hoijax.eval.imitation import HOI_RULE, PHC_RULE, ClipResult, evaluate_clip, pd_tracking, summarize
 
-    if args.expert != "pd":
-        raise ValueError(f"no trained {args.expert!r} expert is shipped yet (data/checkpoints/); "
-                         "--expert pd evaluates PD tracking of the reference")
-    scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
-    m = build_model(None, scene)
+    clips = [load_named_clip(n) for n in args.clips]
+    offsets = fitted_skeleton().offsets
+    info: dict = {"expert": args.expert, "hands": args.hands}
+    if args.expert == "pd":
+        scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
+        run = lambda c: evaluate_clip(build_model(None, scene), c, offsets, pd_tracking, scene.n_substeps)
+    elif args.expert in ("full_body", "hoi"):
+        from hoijax.data.library import build_library
+        from hoijax.eval.imitation import policy_controller
+        from hoijax.experts.shipped import CHECKPOINTS, load_expert
+        from hoijax.train.expert import make_env, make_hoi_env
+
+        obj = args.object or next((c.object_name for c in clips if c.object_name), None)
+        if args.expert == "hoi" and obj is None:
+            raise ValueError("--expert hoi needs clips with an object (or --object)")
+        default = "expert_full_body" if args.expert == "full_body" else f"expert_hoi_{obj}"
+        path = Path(args.checkpoint) if args.checkpoint else CHECKPOINTS / default
+        if not (path / "policy.msgpack").exists():
+            raise ValueError(f"no trained {args.expert!r} expert is shipped yet ({path} has no policy.msgpack); "
+                             "--expert pd evaluates PD tracking of the reference")
+        pcfg, policy, norm, manifest = load_expert(path)
+        info |= {"checkpoint": str(path), "ppo_updates": manifest["ppo_updates"],
+                 "env_steps": manifest["env_steps"]}
+        lib = build_library(clips[:1], offsets)
+        if args.expert == "full_body":
+            env = make_env(lib, args.hands)
+            rule, pts = PHC_RULE, None
+        else:
+            env = make_hoi_env(lib, obj)
+            rule, pts = HOI_RULE, np.asarray(env.object_points)
+        ctl = policy_controller(env, pcfg, policy, norm)
+        run = lambda c: evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts)
+    else:
+        raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
     rows = []
-    for name in args.clips:
-        r = evaluate_clip(m, load_named_clip(name), fitted_skeleton().offsets, pd_tracking, scene.n_substeps)
+    for clip in clips:
+        r = run(clip)
         rows.append(dataclasses.asdict(r))
         if not args.json:
             print(f"{r.clip}: success {r.success}, MPJPE {r.mpjpe_mm:.1f} mm, tracked {r.duration_s:.2f} s")
     summary = summarize([ClipResult(**row) for row in rows])
-    print(json.dumps({"expert": args.expert, "hands": args.hands, **summary, "per_clip": rows}, indent=1)
-          if args.json else json.dumps(summary))
+    print(json.dumps({**info, **summary, "per_clip": rows}, indent=1) if args.json else json.dumps(summary))
     return 0
 
 
@@ -246,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--expert", default="pd", help="pd (PD tracking of the reference), full_body or hoi")
     ev.add_argument("--clips", nargs="+", required=True, help="clip names (see `hoijax data list`)")
     ev.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
+    ev.add_argument("--checkpoint", default=None,
+                    help="expert folder (default data/checkpoints/expert_full_body or expert_hoi_<object>)")
+    ev.add_argument("--object", default=None, help="the HOI expert's object (default: the clips')")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)

@@ -1,0 +1,56 @@
+"""Shipped expert checkpoints: a PPO run's weights export to policy + manifest + curve and load back equal;
+a layout change is refused; every checkpoint under data/checkpoints loads and acts."""
+
+import json
+
+import jax
+import jax.numpy as jp
+import numpy as np
+import pytest
+
+from hoijax.experts.policy import PolicyConfig, apply_policy, init_policy
+from hoijax.experts.shipped import CHECKPOINTS, LAYOUT, export_expert, load_expert
+from hoijax.train import checkpoint
+
+
+def test_export_and_load_round_trip(tmp_path):
+    pcfg = PolicyConfig(obs_size=7, action_size=3, hidden=(16, 8), activation="silu")
+    policy, norm = init_policy(jax.random.PRNGKey(0), pcfg)
+    norm = norm.replace(mean=jp.arange(7.0), var=jp.full(7, 4.0), count=jp.asarray(99.0))
+    run = tmp_path / "run"
+    meta = {"expert": "hoi_smallbox", "policy": {**pcfg.__dict__}, "clips": ["a", "b"], "config": {}}
+    checkpoint.save(run, "weights", {"policy": policy, "value": {}, "norm": norm, "key": jax.random.PRNGKey(1),
+                                     "updates": jp.asarray(3), "env_steps": jp.asarray(3 * 256)}, meta)
+    rows = [{"update": i + 1, "env_steps": 256 * (i + 1), "reward": 0.1 * i, "done_frac": 0.05,
+             "steps_per_s": 512.0} for i in range(3)]
+    (run / "log.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    out = export_expert(run, tmp_path / "ckpt", card="cpu (test)", metrics={"success_rate": 0.0})
+    cfg2, policy2, norm2, manifest = load_expert(out)
+    assert cfg2 == pcfg and manifest["trained"] and manifest["ppo_updates"] == 3 and manifest["env_steps"] == 768
+    assert manifest["layout"] == LAYOUT["hoi"] and manifest["clips"] == ["a", "b"]
+    assert manifest["train_wall_s"] == pytest.approx(1.5)
+    assert (out / "curve.png").stat().st_size > 1000
+    for a, b in zip(jax.tree.leaves(policy), jax.tree.leaves(policy2), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(norm2.mean, np.arange(7.0))
+    obs = jp.ones(7)
+    a1, _ = apply_policy(policy, norm, obs, True, jax.random.PRNGKey(0), pcfg)
+    a2, _ = apply_policy(policy2, norm2, obs, True, jax.random.PRNGKey(0), cfg2)
+    np.testing.assert_allclose(a1, a2, atol=1e-6)
+    # a checkpoint of another observation layout is refused by name
+    m = json.loads((out / "manifest.json").read_text())
+    m["layout"]["obs"] = "intermimic-3198/0"
+    (out / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ValueError, match="intermimic-3198/0"):
+        load_expert(out)
+
+
+SHIPPED = sorted(p for p in CHECKPOINTS.glob("expert_*") if (p / "policy.msgpack").exists())
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_shipped_expert_loads_and_acts(path):
+    pcfg, policy, norm, manifest = load_expert(path)
+    assert manifest["trained"] and manifest["ppo_updates"] > 0, "an untrained checkpoint must not be shipped"
+    a, _ = apply_policy(policy, norm, jp.zeros(pcfg.obs_size), True, jax.random.PRNGKey(0), pcfg)
+    assert a.shape == (pcfg.action_size,) and bool(jp.all(jp.isfinite(a)))
