@@ -193,19 +193,16 @@ def _eval_expert(args) -> int:
 
     clips = [load_named_clip(n) for n in args.clips]
     offsets = fitted_skeleton().offsets
-    info: dict = {"expert": args.expert, "hands": args.hands}
-    if args.expert == "pd":
-        scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
-        run = lambda c: evaluate_clip(build_model(None, scene), c, offsets, pd_tracking, scene.n_substeps)
-    elif args.expert in ("full_body", "hoi"):
-        from hoijax.data.library import build_library
-        from hoijax.eval.imitation import policy_controller
+    info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend}
+    if args.expert not in ("pd", "full_body", "hoi"):
+        raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
+    obj = args.object or next((c.object_name for c in clips if c.object_name), None)
+    if args.expert == "hoi" and obj is None:
+        raise ValueError("--expert hoi needs clips with an object (or --object)")
+    policy = None
+    if args.expert != "pd":
         from hoijax.experts.shipped import CHECKPOINTS, load_expert
-        from hoijax.train.expert import make_env, make_hoi_env
 
-        obj = args.object or next((c.object_name for c in clips if c.object_name), None)
-        if args.expert == "hoi" and obj is None:
-            raise ValueError("--expert hoi needs clips with an object (or --object)")
         default = "expert_full_body" if args.expert == "full_body" else f"expert_hoi_{obj}"
         path = Path(args.checkpoint) if args.checkpoint else CHECKPOINTS / default
         if not (path / "policy.msgpack").exists():
@@ -214,20 +211,31 @@ def _eval_expert(args) -> int:
         pcfg, policy, norm, manifest = load_expert(path)
         info |= {"checkpoint": str(path), "ppo_updates": manifest["ppo_updates"],
                  "env_steps": manifest["env_steps"]}
-        lib = build_library(clips[:1], offsets)
-        if args.expert == "full_body":
-            env = make_env(lib, args.hands)
-            rule, pts = PHC_RULE, None
-        else:
+    if args.expert == "pd" and args.backend == "c":
+        scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
+        m = build_model(None, scene)
+        results = [evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps) for c in clips]
+    else:
+        from hoijax.data.library import build_library
+        from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act, mjx_policy_act, policy_controller
+        from hoijax.train.expert import make_env, make_hoi_env
+
+        lib = build_library(clips if args.backend == "mjx" else clips[:1], offsets)
+        if args.expert == "hoi":
             env = make_hoi_env(lib, obj)
             rule, pts = HOI_RULE, np.asarray(env.object_points)
-        ctl = policy_controller(env, pcfg, policy, norm)
-        run = lambda c: evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts)
-    else:
-        raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
+        else:
+            env = make_env(lib, args.hands)
+            rule, pts = PHC_RULE, None
+        if args.backend == "mjx":
+            act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)
+            results = evaluate_mjx(env, act, rule, pts)
+        else:
+            ctl = policy_controller(env, pcfg, policy, norm)
+            results = [evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts)
+                       for c in clips]
     rows = []
-    for clip in clips:
-        r = run(clip)
+    for r in results:
         rows.append(dataclasses.asdict(r))
         if not args.json:
             print(f"{r.clip}: success {r.success}, MPJPE {r.mpjpe_mm:.1f} mm, tracked {r.duration_s:.2f} s")
@@ -273,13 +281,15 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--out", default=None, help="output folder (default runs/plans/<style>_<category>)")
     pl.add_argument("--no-render", action="store_true")
     pl.set_defaults(func=_plan)
-    ev = sub.add_parser("eval-expert", help="imitation metrics of an expert on clips (MuJoCo C, CPU)")
+    ev = sub.add_parser("eval-expert", help="imitation metrics of an expert on clips (MuJoCo C or MJX)")
     ev.add_argument("--expert", default="pd", help="pd (PD tracking of the reference), full_body or hoi")
     ev.add_argument("--clips", nargs="+", required=True, help="clip names (see `hoijax data list`)")
     ev.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
     ev.add_argument("--checkpoint", default=None,
                     help="expert folder (default data/checkpoints/expert_full_body or expert_hoi_<object>)")
     ev.add_argument("--object", default=None, help="the HOI expert's object (default: the clips')")
+    ev.add_argument("--backend", default="c", choices=["c", "mjx"],
+                    help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU)")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)

@@ -98,3 +98,21 @@ def test_policy_controller_sees_what_the_mjx_env_sees():
     r = evaluate_clip(m, clip, fitted_skeleton().offsets, policy_controller(env, pcfg, policy, norm),
                       SceneConfig().n_substeps)
     assert r.frames == T and np.isfinite(r.duration_s)
+
+
+def test_mjx_evaluation_agrees_with_mujoco_c(model):
+    """evaluate_mjx (all clips at once, MJX) gives the verdicts and durations of evaluate_clip (MuJoCo C).
+    Rigid hands: on XLA:CPU (jax 0.10.2, 2 cores) a vmapped batch of two 153-DoF models deadlocks."""
+    from hoijax.data.library import build_library
+    from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act
+    from hoijax.train.expert import make_env
+
+    h = standing_height(model) + 0.002
+    clips = [_clip("stand", np.full(24, h)), _clip("fly", h + np.linspace(0.0, 0.6, 24))]
+    env = make_env(build_library(clips, fitted_skeleton().offsets), hands="rigid")
+    got = evaluate_mjx(env, mjx_pd_act)
+    want = [evaluate_clip(env.mj_model, c, fitted_skeleton().offsets, pd_tracking, env.n_substeps) for c in clips]
+    assert [r.clip for r in got] == ["stand", "fly"]
+    assert [r.success for r in got] == [r.success for r in want] == [True, False]
+    assert abs(got[1].duration_s - want[1].duration_s) <= 2 / 30  # the same failure frame, give or take
+    assert abs(got[0].mpjpe_mm - want[0].mpjpe_mm) < 5.0

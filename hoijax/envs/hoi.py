@@ -162,10 +162,16 @@ class HOIImitationEnv(HumanoidEnv):
         return qpos, qvel
 
     def reset(self, rng: jax.Array) -> State:
-        from mujoco import mjx
-
+        """Reference state initialisation (body and object) at a random (clip, time)."""
         k_start, k_next = jax.random.split(rng)
         clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
+        return self.reset_at(clip, t0, k_next)
+
+    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
+        """The reference state of clip `clip` at time t0 (s), body and object."""
+        from mujoco import mjx
+
+        clip, t0 = jp.asarray(clip, jp.int32), jp.asarray(t0, jp.float32)
         info = {"rng": k_next, "step": jp.zeros((), jp.int32), "clip": clip, "t0": t0}
         ref = jax.tree_util.tree_map(lambda x: x[0], self._reference(info))
         qpos, qvel = self.reference_qpos_qvel(ref)

@@ -122,10 +122,16 @@ class ImitationEnv(HumanoidEnv):
         return qpos, qvel
 
     def reset(self, rng: jax.Array) -> State:
-        from mujoco import mjx
-
+        """Reference state initialisation at a random (clip, time)."""
         k_start, k_next = jax.random.split(rng)
         clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
+        return self.reset_at(clip, t0, k_next)
+
+    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
+        """The reference state of clip `clip` at time t0 (s) (evaluation starts clips at t0 = 0)."""
+        from mujoco import mjx
+
+        clip, t0 = jp.asarray(clip, jp.int32), jp.asarray(t0, jp.float32)
         ref = reference_at(self.lib, clip, t0)
         qpos, qvel = self.reference_qpos_qvel(ref)
         ctrl = self._ctrl_base.at[self._body_act].set(ref["dof"][self._act_dof][self._body_act])

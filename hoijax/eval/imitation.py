@@ -188,6 +188,77 @@ def policy_controller(env, pcfg, policy, norm):
     return controller
 
 
+def evaluate_mjx(env, act, rule: SuccessRule = PHC_RULE, object_points=None) -> list[ClipResult]:
+    """Every clip of `env.lib` at once in MJX (vmapped over clips, one jitted scan), each from its first
+    frame for its whole length, judged by `rule` like `evaluate_clip`. act(env, state) -> normalised
+    action (e.g. `mjx_policy_act`, `mjx_pd_act`)."""
+    import jax
+    import jax.numpy as jp
+
+    from hoijax.data.library import reference_at
+    from hoijax.envs.observations import body_state, object_points_world
+
+    lib = env.lib
+    n_clips, horizon = lib.num_clips, int(np.max(np.asarray(lib.length))) - 1
+    tracked = jp.asarray(TRACKED)
+    pts = None if object_points is None else jp.asarray(object_points, jp.float32)
+    if rule.max_object_error is not None and (pts is None or not env.has_object):
+        raise ValueError("the rule judges the object, but the env has none (or no object_points were given)")
+
+    @jax.jit
+    def run(lib):
+        e = env.bind(lib)
+        s0 = jax.vmap(lambda c: e.reset_at(c, 0.0, jax.random.PRNGKey(0)))(jp.arange(n_clips))
+
+        def one(s, alive, n):
+            ref = reference_at(lib, s.info["clip"], (n + 1) / lib.fps)
+            p = body_state(e.mj_model.body_rootid, s.data, e.body_ids)[0]
+            dist = jp.linalg.norm(p[tracked] - ref["body_pos"][tracked], axis=-1)
+            body_err = dist.max() if rule.body_reduce == "max" else dist.mean()
+            bad = ~jp.all(jp.isfinite(dist)) | (body_err > rule.max_body_error) | (p[0, 2] < rule.min_root_height)
+            if rule.max_object_error is not None:
+                oid = e.mj_model.body("object").id
+                sim = object_points_world(pts, s.data.xpos[oid], s.data.xquat[oid])
+                want = object_points_world(pts, ref["object_pos"], ref["object_quat"])
+                bad = bad | ~(jp.linalg.norm(sim - want, axis=-1).mean() <= rule.max_object_error)
+            live = alive & ~bad & (n + 1 < lib.length[s.info["clip"]])
+            return live, jp.where(live, dist.mean(), 0.0)
+
+        def body(carry, n):
+            s, alive, err, frames = carry
+            s = jax.vmap(e.step)(s, jax.vmap(lambda st: act(e, st))(s))
+            live, d = jax.vmap(one, in_axes=(0, 0, None))(s, alive, n)
+            return (s, live, err + d, frames + live), None
+
+        z = jp.zeros(n_clips)
+        (_, _, err, frames), _ = jax.lax.scan(body, (s0, jp.ones(n_clips, bool), z, z), jp.arange(horizon))
+        return err, frames
+
+    err, frames = (np.asarray(x) for x in run(lib))
+    length = np.asarray(lib.length)
+    return [ClipResult(lib.names[i] if lib.names else str(i), bool(frames[i] == length[i] - 1),
+                       1000.0 * float(err[i] / frames[i]) if frames[i] > 0 else float("nan"),
+                       float(frames[i]) / lib.fps, int(length[i])) for i in range(n_clips)]
+
+
+def mjx_policy_act(pcfg, policy, norm):
+    """act(env, state) for `evaluate_mjx`: the expert's deterministic action on the state's observation."""
+    import jax
+
+    from hoijax.experts.policy import apply_policy
+
+    return lambda env, s: apply_policy(policy, norm, s.obs, True, jax.random.PRNGKey(0), pcfg)[0]
+
+
+def mjx_pd_act(env, s):
+    """act(env, state) for `evaluate_mjx`: PD targets at the reference's next pose (as `pd_tracking`)."""
+    from hoijax.data.library import reference_at
+
+    ref = reference_at(env.lib, s.info["clip"], s.info["t0"] + (s.info["step"] + 1) / env.lib.fps)
+    a = (ref["dof"][env._act_dof] - env._act_offset) / env._act_scale
+    return a[env._body_act] if env.action_size != a.shape[0] else a
+
+
 def summarize(results: list[ClipResult]) -> dict:
     return {"clips": len(results), "success_rate": float(np.mean([r.success for r in results])),
             "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in results])),
