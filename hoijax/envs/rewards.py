@@ -169,7 +169,8 @@ def hoi_reward(sim: dict, prev: dict, ref: dict, object_points, step=None,
     for side in "LR":
         h = np.array(_ids(names.HAND_BODIES[side]))
         ref_any = jp.any(rc[..., h] > th, -1).astype(jp.float32)
-        e_hand = jp.mean(jp.abs(c[..., h] - ref_any[..., None]), -1) * ref_any
+        # InterMimic's compute_cg_reward: summed over the hand bodies the reference has touching
+        e_hand = jp.sum((rc[..., h] > th) * jp.abs(c[..., h] - rc[..., h]), -1)
         hand_r.append(0.5 * (1.0 + jp.exp(-cfg.cg_hand * e_hand)) * ref_any + (1.0 - ref_any))
     other = np.array([i for i in range(names.NUM_BODIES)
                       if names.BODY_NAMES[i] not in names.HAND_BODIES["L"] + names.HAND_BODIES["R"]])
