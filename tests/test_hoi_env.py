@@ -7,12 +7,13 @@ import jax.numpy as jp
 import numpy as np
 import pytest
 
+from hoijax.assets.objects import farthest_points
 from hoijax.body.skeleton import fitted_skeleton
 from hoijax.data.clip import crop
 from hoijax.data.library import build_library, reference_at
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
-from hoijax.envs.hoi import HOIConfig, HOIImitationEnv, farthest_points
+from hoijax.envs.hoi import HOIConfig, HOIImitationEnv
 from hoijax.envs.observations import obs_size
 
 

@@ -44,17 +44,22 @@ class ObjectAsset:
         return v.max(0) - v.min(0)
 
 
-def _hull(mesh: trimesh.Trimesh, max_vertices: int) -> np.ndarray:
-    """Convex hull vertices, simplified to at most max_vertices by farthest-point selection."""
-    v = np.asarray(mesh.convex_hull.vertices)
-    if len(v) <= max_vertices:
+def farthest_points(points: np.ndarray, n: int) -> np.ndarray:
+    """A deterministic farthest-point subset of n points, in their original order (all when fewer)."""
+    v = np.asarray(points, np.float64)
+    if len(v) <= n:
         return v
     keep = [int(np.argmax(np.linalg.norm(v - v.mean(0), axis=1)))]
     d = np.linalg.norm(v - v[keep[0]], axis=1)
-    while len(keep) < max_vertices:
+    while len(keep) < n:
         keep.append(int(np.argmax(d)))
         d = np.minimum(d, np.linalg.norm(v - v[keep[-1]], axis=1))
     return v[np.sort(keep)]
+
+
+def _hull(mesh: trimesh.Trimesh, max_vertices: int) -> np.ndarray:
+    """Convex hull vertices, simplified to at most max_vertices by farthest-point selection."""
+    return farthest_points(mesh.convex_hull.vertices, max_vertices)
 
 
 def _cylinder(radius, height, center, sections=12) -> trimesh.Trimesh:

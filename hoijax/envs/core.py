@@ -53,6 +53,27 @@ def pd_action_map(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
+def actuator_maps(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per actuator: its index in the 153-vector (names.DOF_NAMES), its joint's qpos and qvel address."""
+    dof_name = {n: i for i, n in enumerate(names.DOF_NAMES)}
+    joints = [m.joint(int(j)) for j in m.actuator_trnid[:, 0]]
+    return (np.array([dof_name[j.name] for j in joints]), np.array([m.jnt_qposadr[j.id] for j in joints]),
+            np.array([m.jnt_dofadr[j.id] for j in joints]))
+
+
+def humanoid_reference_qpos_qvel(init_qpos, nv: int, maps, ref: dict):
+    """qpos/qvel (humanoid part; the rest from init_qpos, zero velocity) of a reference state: root pose,
+    hinge angles and velocities (free-joint angular velocity in the body frame, MuJoCo's convention)."""
+    from hoijax.body import rotations as rot
+
+    act_dof, qdof, vdof = maps
+    qpos = init_qpos.at[:3].set(ref["root_pos"]).at[3:7].set(ref["root_quat"])
+    qpos = qpos.at[qdof].set(ref["dof"][act_dof])
+    w_local = rot.quat_rotate(rot.quat_conj(ref["root_quat"]), ref["body_angvel"][0])
+    qvel = jp.zeros(nv).at[:3].set(ref["body_vel"][0]).at[3:6].set(w_local)
+    return qpos, qvel.at[vdof].set(ref["dof_vel"][act_dof])
+
+
 def standing_height(m: mujoco.MjModel) -> float:
     """Pelvis height that puts the lowest humanoid geom point on z = 0 in the rest pose."""
     d = mujoco.MjData(m)

@@ -14,22 +14,23 @@ Contact flags of the simulated bodies are contacts *with the object* (`contacts.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 
 import jax
 import jax.numpy as jp
 import numpy as np
 
+from hoijax.assets.objects import farthest_points
 from hoijax.assets.scene import OBJECT_BODY
 from hoijax.body import names
 from hoijax.body import rotations as rot
-from hoijax.data.library import MotionLibrary, sample_start
+from hoijax.data.library import MotionLibrary
 from hoijax.envs import observations as O
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
 from hoijax.envs.contacts import body_contacts
-from hoijax.envs.core import EnvConfig, HumanoidEnv, State
+from hoijax.envs.core import EnvConfig, State, actuator_maps, humanoid_reference_qpos_qvel
+from hoijax.envs.imitation import ClipTrackingEnv
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,20 +43,7 @@ class HOIConfig:
     num_points: int = 256  # object surface samples used by the interaction terms (farthest-point subset)
 
 
-def farthest_points(points: np.ndarray, n: int) -> np.ndarray:
-    """A deterministic farthest-point subset of n points (all of them when there are fewer)."""
-    points = np.asarray(points, np.float64)
-    if len(points) <= n:
-        return points
-    keep = [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
-    d = np.linalg.norm(points - points[keep[0]], axis=1)
-    while len(keep) < n:
-        keep.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(points - points[keep[-1]], axis=1))
-    return points[np.sort(keep)]
-
-
-class HOIImitationEnv(HumanoidEnv):
+class HOIImitationEnv(ClipTrackingEnv):
     """InterMimic's task: imitate a human-object clip with the body, the fingers and the object."""
 
     def __init__(self, lib: MotionLibrary, config: HOIConfig = HOIConfig(), object_points=None, mj_model=None):
@@ -78,29 +66,13 @@ class HOIImitationEnv(HumanoidEnv):
 
             object_points = load_object(config.env.object_name).surface_points
         self.object_points = jp.asarray(farthest_points(object_points, config.num_points), jp.float32)
-        act_joint = [m.joint(int(j)).name for j in m.actuator_trnid[:, 0]]
-        dof_name = {n: i for i, n in enumerate(names.DOF_NAMES)}
-        self._act_dof = np.array([dof_name[n] for n in act_joint])  # actuator -> index into the 153-vector
+        self._act_dof, self._qdof, self._vdof = actuator_maps(m)  # actuator -> 153-vector index, qpos, qvel
         self._rootid = np.asarray(m.body_rootid)
-        self._qdof = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
-        self._vdof = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
         self._obj_id = m.body(OBJECT_BODY).id
         jnt = m.body(OBJECT_BODY).jntadr[0]
         self._obj_qpos, self._obj_qvel = int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt])
 
-    # -- the library as data (a jit argument, not a baked-in constant) -----------------------------------
-    def data(self) -> MotionLibrary:
-        return self.lib
-
-    def bind(self, lib: MotionLibrary) -> HOIImitationEnv:
-        new = copy.copy(self)
-        new.lib = lib
-        return new
-
     # -- reading the simulation --------------------------------------------------------------------------
-    def _time(self, info) -> jax.Array:
-        return info["t0"] + info["step"].astype(jp.float32) * self.dt
-
     def sim_state(self, data, info) -> dict[str, jax.Array]:
         """The simulated quantities the HOI observation, reward and termination read."""
         p, q, v, w = O.body_state(self._rootid, data, self.body_ids)
@@ -148,24 +120,14 @@ class HOIImitationEnv(HumanoidEnv):
     def reference_qpos_qvel(self, ref: dict):
         """MuJoCo qpos/qvel of a reference state, humanoid and object (free-joint angular velocities are
         in the body frame)."""
-        m = self.mj_model
-        qpos = self.init_qpos.at[:3].set(ref["root_pos"]).at[3:7].set(ref["root_quat"])
-        qpos = qpos.at[self._qdof].set(ref["dof"][self._act_dof])
+        maps = (self._act_dof, self._qdof, self._vdof)
+        qpos, qvel = humanoid_reference_qpos_qvel(self.init_qpos, self.mj_model.nv, maps, ref)
         qpos = qpos.at[self._obj_qpos:self._obj_qpos + 3].set(ref["object_pos"])
         qpos = qpos.at[self._obj_qpos + 3:self._obj_qpos + 7].set(ref["object_quat"])
-        w_local = rot.quat_rotate(rot.quat_conj(ref["root_quat"]), ref["body_angvel"][0])
-        qvel = jp.zeros(m.nv).at[:3].set(ref["body_vel"][0]).at[3:6].set(w_local)
-        qvel = qvel.at[self._vdof].set(ref["dof_vel"][self._act_dof])
         ow_local = rot.quat_rotate(rot.quat_conj(ref["object_quat"]), ref["object_angvel"])
         qvel = qvel.at[self._obj_qvel:self._obj_qvel + 3].set(ref["object_vel"])
         qvel = qvel.at[self._obj_qvel + 3:self._obj_qvel + 6].set(ow_local)
         return qpos, qvel
-
-    def reset(self, rng: jax.Array) -> State:
-        """Reference state initialisation (body and object) at a random (clip, time)."""
-        k_start, k_next = jax.random.split(rng)
-        clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
-        return self.reset_at(clip, t0, k_next)
 
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
         """The reference state of clip `clip` at time t0 (s), body and object."""

@@ -18,14 +18,13 @@ import jax.numpy as jp
 import numpy as np
 
 from hoijax.body import names
-from hoijax.body import rotations as rot
 from hoijax.data.library import MotionLibrary, reference_at, sample_start
 from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.envs import observations as O
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
 from hoijax.envs.contacts import body_contacts
-from hoijax.envs.core import EnvConfig, HumanoidEnv, State
+from hoijax.envs.core import EnvConfig, HumanoidEnv, State, actuator_maps, humanoid_reference_qpos_qvel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,7 +36,35 @@ class ImitationConfig:
     min_remaining_s: float = 0.5  # RSI never starts closer than this to a clip's end
 
 
-class ImitationEnv(HumanoidEnv):
+class ClipTrackingEnv(HumanoidEnv):
+    """What both imitation tasks share: a motion library passed as data, the reference clock, and reset
+    by reference-state initialisation at a random (clip, time) through the task's `reset_at`."""
+
+    lib: MotionLibrary
+
+    # -- the library as data (passed to jitted code as an argument, not baked in as a constant) ---------
+    def data(self) -> MotionLibrary:
+        return self.lib
+
+    def bind(self, lib: MotionLibrary):
+        new = copy.copy(self)
+        new.lib = lib
+        return new
+
+    def _time(self, info) -> jax.Array:
+        return info["t0"] + info["step"].astype(jp.float32) * self.dt
+
+    def reset(self, rng: jax.Array) -> State:
+        """Reference state initialisation at a random (clip, time)."""
+        k_start, k_next = jax.random.split(rng)
+        clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
+        return self.reset_at(clip, t0, k_next)
+
+    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
+        raise NotImplementedError
+
+
+class ImitationEnv(ClipTrackingEnv):
     """Full-body imitation of a motion library (PHC's task); actions: 63 normalised body PD targets."""
 
     def __init__(self, lib: MotionLibrary, config: ImitationConfig = ImitationConfig(), mj_model=None):
@@ -48,9 +75,7 @@ class ImitationEnv(HumanoidEnv):
         self.cfg = config
         m = self.mj_model
         # actuators of the body hinges (the rest are finger hinges, held at the relaxed hand pose)
-        act_joint = [m.joint(int(j)).name for j in m.actuator_trnid[:, 0]]
-        dof_name = {n: i for i, n in enumerate(names.DOF_NAMES)}
-        self._act_dof = np.array([dof_name[n] for n in act_joint])  # actuator -> index into the 153-vector
+        self._act_dof, self._qdof, self._vdof = actuator_maps(m)  # actuator -> 153-vector index, qpos, qvel
         body = set(names.BODY_DOF)
         self._body_act = np.array([a for a, d in enumerate(self._act_dof) if d in body])
         hands = relaxed_hand_dof()  # (90,) in names.FINGER_DOF order
@@ -60,17 +85,6 @@ class ImitationEnv(HumanoidEnv):
             ctrl0[a] = finger_target.get(d, 0.0)
         self._ctrl_base = jp.asarray(ctrl0)
         self._rootid = np.asarray(m.body_rootid)
-        self._qdof = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])  # qpos of actuator a
-        self._vdof = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
-
-    # -- the library as data (passed to jitted code as an argument, not baked in as a constant) ---------
-    def data(self) -> MotionLibrary:
-        return self.lib
-
-    def bind(self, lib: MotionLibrary) -> ImitationEnv:
-        new = copy.copy(self)
-        new.lib = lib
-        return new
 
     # -- sizes ----------------------------------------------------------------------------------
     @property
@@ -84,9 +98,6 @@ class ImitationEnv(HumanoidEnv):
         return self._ctrl_base.at[self._body_act].set(off + scale * jp.clip(action, -1.0, 1.0))
 
     # -- reference ---------------------------------------------------------------------------------
-    def _time(self, info) -> jax.Array:
-        return info["t0"] + info["step"].astype(jp.float32) * self.dt
-
     def _sim_bodies(self, data):
         return O.body_state(self._rootid, data, self.body_ids)
 
@@ -113,19 +124,8 @@ class ImitationEnv(HumanoidEnv):
     # -- API ---------------------------------------------------------------------------------------
     def reference_qpos_qvel(self, ref: dict):
         """MuJoCo qpos/qvel of a reference state (free-joint angular velocity in the body frame)."""
-        m = self.mj_model
-        qpos = self.init_qpos.at[:3].set(ref["root_pos"]).at[3:7].set(ref["root_quat"])
-        qpos = qpos.at[self._qdof].set(ref["dof"][self._act_dof])
-        w_local = rot.quat_rotate(rot.quat_conj(ref["root_quat"]), ref["body_angvel"][0])
-        qvel = jp.zeros(m.nv).at[:3].set(ref["body_vel"][0]).at[3:6].set(w_local)
-        qvel = qvel.at[self._vdof].set(ref["dof_vel"][self._act_dof])
-        return qpos, qvel
-
-    def reset(self, rng: jax.Array) -> State:
-        """Reference state initialisation at a random (clip, time)."""
-        k_start, k_next = jax.random.split(rng)
-        clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
-        return self.reset_at(clip, t0, k_next)
+        maps = (self._act_dof, self._qdof, self._vdof)
+        return humanoid_reference_qpos_qvel(self.init_qpos, self.mj_model.nv, maps, ref)
 
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
         """The reference state of clip `clip` at time t0 (s) (evaluation starts clips at t0 = 0)."""

@@ -22,6 +22,7 @@ import numpy as np
 from hoijax.body import names
 from hoijax.body import rotations as rot
 from hoijax.data.clip import MotionClip, kinematics
+from hoijax.envs.core import actuator_maps
 
 TRACKED = np.array([names.BODY_INDEX[b] for b in ("Pelvis", *names.BODY_JOINTS)])
 
@@ -35,16 +36,9 @@ class ClipResult:
     frames: int
 
 
-def _actuator_maps(m: mujoco.MjModel):
-    dof_name = {n: i for i, n in enumerate(names.DOF_NAMES)}
-    joints = [m.joint(int(j)) for j in m.actuator_trnid[:, 0]]
-    return (np.array([dof_name[j.name] for j in joints]), np.array([m.jnt_qposadr[j.id] for j in joints]),
-            np.array([m.jnt_dofadr[j.id] for j in joints]))
-
-
 def reference_state(m: mujoco.MjModel, d: mujoco.MjData, clip: MotionClip, kin, n: int) -> None:
     """Put d in the clip's frame n: root pose, hinge angles, root and hinge velocities."""
-    act_dof, qadr, vadr = _actuator_maps(m)
+    act_dof, qadr, vadr = actuator_maps(m)
     d.qpos[:3], d.qpos[3:7] = clip.root_pos[n], clip.root_quat[n]
     d.qpos[qadr] = np.asarray(clip.dof)[n, act_dof]
     dof_vel = np.gradient(np.unwrap(np.asarray(clip.dof), axis=0), 1.0 / clip.fps, axis=0)
@@ -57,7 +51,7 @@ def reference_state(m: mujoco.MjModel, d: mujoco.MjData, clip: MotionClip, kin, 
 
 def pd_tracking(m: mujoco.MjModel, clip: MotionClip) -> Callable[[int, mujoco.MjData], np.ndarray]:
     """Controller: PD targets = the reference's hinge angles at the next frame (no learning)."""
-    act_dof, _, _ = _actuator_maps(m)
+    act_dof, _, _ = actuator_maps(m)
     dof = np.asarray(clip.dof)
     return lambda n, d: dof[min(n + 1, len(dof) - 1), act_dof]
 
