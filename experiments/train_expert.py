@@ -7,7 +7,8 @@ HOI expert (InterMimic role), one object; write its clip pack where the data is,
     python experiments/train_expert.py pack-hoi --object largetable --out .devcarry/expert/hoi_largetable.npz
     python experiments/train_expert.py --expert hoi --object largetable \
         --pack .devcarry/expert/hoi_largetable.npz --run-dir runs/expert_hoi_largetable --envs 4096 --minutes 8
-CPU smoke: add --envs 2 --horizon 4 --updates 1.
+CPU smoke: add --envs 2 --horizon 4 --updates 1 (--envs 1 for the HOI expert: on XLA:CPU, jax 0.10.2, a
+vmapped batch of two or more 153-DoF models deadlocks; the rigid-hands model does not).
 """
 
 from __future__ import annotations

@@ -71,6 +71,10 @@ def test_ppo_learns_to_reach():
     for a, b in zip(jax.tree.leaves(s1.policy), jax.tree.leaves(s2.policy), strict=True):
         np.testing.assert_array_equal(a, b)
     assert dataclasses.is_dataclass(cfg)
+    # an update returns the types it was given (shape, dtype, weak type): the second call does not retrace
+    aval = lambda t: [(x.shape, x.dtype, getattr(x, "weak_type", False)) for x in jax.tree.leaves(t)]
+    s0 = init(jax.random.PRNGKey(0))
+    assert aval(update(s0)[0]) == aval(s0)
 
 
 def test_two_devices_match_one():

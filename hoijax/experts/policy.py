@@ -108,7 +108,9 @@ def _net_from_params(mlp: dict, activation: str, final_activation: bool = False)
 def init_policy(key, cfg: PolicyConfig = INTERMIMIC) -> tuple[dict, Normalizer]:
     """Fresh (params, normaliser) for a Gaussian MLP policy."""
     mlp = _net(cfg).init(key, jp.zeros((1, cfg.obs_size)))["params"]
-    return {"mlp": mlp, "log_std": jp.full((cfg.action_size,), cfg.log_std_init)}, init_normalizer(cfg.obs_size)
+    # a strong float32: a weak-typed leaf here comes back strong from the first update and retraces it
+    log_std = jp.full((cfg.action_size,), cfg.log_std_init, jp.float32)
+    return {"mlp": mlp, "log_std": log_std}, init_normalizer(cfg.obs_size)
 
 
 def _log_std(log_std, cfg: PolicyConfig):
@@ -152,7 +154,8 @@ def init_mcp(key, cfg: MCPConfig = MCPConfig()) -> tuple[dict, Normalizer]:
     x = jp.zeros((1, cfg.obs_size))
     prims = jax.vmap(lambda k: prim.init(k, x)["params"])(jax.random.split(kp, cfg.num_primitives))
     comp = MLP(cfg.hidden, cfg.num_primitives, cfg.activation, cfg.ending_activation).init(kc, x)["params"]
-    return ({"primitives": prims, "composer": comp, "log_std": jp.full((cfg.num_primitives,), cfg.log_std_init),
+    log_std = jp.full((cfg.num_primitives,), cfg.log_std_init, jp.float32)
+    return ({"primitives": prims, "composer": comp, "log_std": log_std,
              "primitive_norm": init_normalizer(cfg.obs_size)}, init_normalizer(cfg.obs_size))
 
 
