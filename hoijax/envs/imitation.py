@@ -61,7 +61,8 @@ class ClipTrackingEnv(HumanoidEnv):
         return self.reset_at(clip, t0, k_next)
 
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
-        raise NotImplementedError
+        """The task's reference state of `clip` at t0 (abstract: each task defines what it puts there)."""
+        raise NotImplementedError(f"{type(self).__name__} must define reset_at(clip, t0, key)")
 
 
 class ImitationEnv(ClipTrackingEnv):
