@@ -72,3 +72,16 @@ def test_hoi_env_on_a_real_clip(data_root):
         from hoijax.envs.core import EnvConfig
 
         HOIImitationEnv(lib, HOIConfig(env=EnvConfig(scene=SceneConfig(humanoid=HumanoidConfig(hands="rigid")))))
+
+
+def test_hoi_clips_split_and_fallback(data_root, tmp_path):
+    """The HOI expert's clips: OMOMO clips of the object split by crc32, procedural priors without data."""
+    from hoijax.train.expert import hoi_clips
+
+    train = [c.name for c in hoi_clips("largetable", root=data_root, procedural=False)]
+    held = [c.name for c in hoi_clips("largetable", root=data_root, split="holdout")]
+    assert held == ["sub2_largetable_018"] and len(train) == 16 and "sub2_largetable_018" not in train
+    assert all(n.startswith("sub2_largetable_") for n in train)
+    bare = hoi_clips("largetable", root=tmp_path)  # no OMOMO bundle there: the two priors of the object
+    assert [c.name for c in bare] == ["procedural_largetable_carry", "procedural_largetable_overhead"]
+    assert all(c.has_object and c.object_name == "largetable" for c in bare)

@@ -10,6 +10,7 @@ and run unchanged on the 153-DoF one.
 
 from __future__ import annotations
 
+import abc
 import copy
 import dataclasses
 
@@ -36,7 +37,7 @@ class ImitationConfig:
     min_remaining_s: float = 0.5  # RSI never starts closer than this to a clip's end
 
 
-class ClipTrackingEnv(HumanoidEnv):
+class ClipTrackingEnv(HumanoidEnv, abc.ABC):
     """What both imitation tasks share: a motion library passed as data, the reference clock, and reset
     by reference-state initialisation at a random (clip, time) through the task's `reset_at`."""
 
@@ -60,9 +61,9 @@ class ClipTrackingEnv(HumanoidEnv):
         clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
         return self.reset_at(clip, t0, k_next)
 
+    @abc.abstractmethod
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
-        """The task's reference state of `clip` at t0 (abstract: each task defines what it puts there)."""
-        raise NotImplementedError(f"{type(self).__name__} must define reset_at(clip, t0, key)")
+        """The task's reference state of `clip` at t0 (each task defines what it puts in the scene)."""
 
 
 class ImitationEnv(ClipTrackingEnv):

@@ -90,15 +90,14 @@ def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "t
               procedural: bool = True) -> list:
     """The HOI expert's clips for one object: OMOMO_retarget_all clips of it (split by `split_of`) plus,
     for the training split, the procedural priors of the object's interaction categories."""
+    from hoijax.assets.reference import data_root
     from hoijax.data import omomo
 
     clips = []
-    try:
+    if ((root or data_root()) / omomo.RETARGET_BUNDLE).exists():  # without OMOMO: procedural priors only
         names_ = [n for n in omomo.clip_names(root) if n.split("_")[1] == object_name
                   and (split is None or split_of(n) == split)]
         clips = omomo.load_clips(names_, root) if names_ else []
-    except FileNotFoundError:
-        pass  # no OMOMO data on this machine: procedural priors only
     if procedural and split != "holdout":
         from hoijax.assets.objects import load_object
         from hoijax.body.skeleton import fitted_skeleton
