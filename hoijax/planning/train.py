@@ -249,6 +249,9 @@ def train(run_dir: Path, corpus_path: Path, text_embed, cfg: PlannerConfig = Pla
             if minutes is not None and time.perf_counter() - t0 > 60 * minutes:
                 log(f"[planner] time budget reached at step {step}")
                 break
+            if checkpoint.stop_requested(run_dir):
+                log(f"[planner] {run_dir / 'STOP'} found: stopping at step {step}")
+                break
     finally:
         logf.close()
         save_state(run_dir, state, norm, cfg, summary)

@@ -76,3 +76,16 @@ def restore(run_dir: str | Path, name: str, template) -> tuple[object, dict]:
                 raise ValueError(f"checkpoint {name}: {k} has shape {flat[k].shape}, expected {leaf.shape}")
             leaves.append(jp.asarray(flat[k], leaf.dtype))
     return jax.tree_util.tree_unflatten(treedef, leaves), index["meta"]
+
+
+STOP_FILE = "STOP"
+
+
+def stop_requested(run_dir: str | Path) -> bool:
+    """True once `<run_dir>/STOP` exists (then removed): a trainer saves and returns at its next step, so a
+    run on a lent machine can be ended on time from outside (`touch runs/x/STOP`)."""
+    path = Path(run_dir) / STOP_FILE
+    if not path.exists():
+        return False
+    path.unlink(missing_ok=True)
+    return True

@@ -215,6 +215,9 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
                 save_run(run_dir, s, meta)
             if minutes is not None and now - t0 > 60 * minutes:
                 break
+            if checkpoint.stop_requested(run_dir):
+                log(f"[expert] {run_dir / checkpoint.STOP_FILE} found: stopping at update {int(s.updates)}")
+                break
     if writer:
         save_run(run_dir, s, meta)
     return s, env, pcfg
