@@ -6,6 +6,7 @@
 #   bash experiments/gpu_session.sh start SECS          # install, bench, launch trainers; return after SECS
 #   bash experiments/gpu_session.sh wait SECS           # keep the machine busy SECS, print progress
 #   bash experiments/gpu_session.sh stop SECS RUN...    # after SECS touch RUN/STOP, wait for exit, pack RUN's weights
+#                                                       # (for `planner`, its exported EMA checkpoint)
 #
 # Runs live in /tmp/hoijax_runs on the device (outside the synced tree); everything packed goes to $OUT as
 # tar pieces of 15 MiB (a call returns at most 8 files of 16 MiB): `cat X.tar.* | tar x` to unpack.
@@ -63,7 +64,15 @@ stop)
     [ $alive = 0 ] && break; sleep 3
   done
   progress; pack_logs
-  names=""; for run in "$@"; do names="$names $(cd "$R" && ls $run/weights.* $run/config.json 2>/dev/null)"; done
+  names=""
+  for run in "$@"; do
+    if [ "$run" = planner ]; then  # the exported EMA planner (14 MB), not the 28 MB resumable weights
+      python3 experiments/train_planner.py export --run-dir "$R/planner" --out "$R/planner_export" \
+        --card "$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)" && names="$names planner_export"
+    else
+      names="$names $(cd "$R" && ls $run/weights.* $run/config.json 2>/dev/null)"
+    fi
+  done
   tar cf - -C "$R" $names | split -b 15M - "$OUT/weights.tar."
   ls -la "$OUT" ;;
 esac
