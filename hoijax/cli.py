@@ -82,6 +82,30 @@ def _sources() -> dict[str, list[str]]:
     return out
 
 
+def _eval_clips(args) -> list:
+    """eval-expert's clips: from a clip pack (--pack), a corpus pack's split (--corpus), or by name from the data."""
+    if args.pack and args.corpus:
+        raise ValueError("give --pack or --corpus, not both")
+    if args.pack or args.corpus:
+        if args.pack:
+            from hoijax.data.clip import load_clip_pack
+
+            clips = load_clip_pack(args.pack)
+        else:
+            from hoijax.train.expert import clips_from_corpus
+
+            clips = clips_from_corpus(args.corpus, split=args.split)
+        if args.clips:
+            missing = sorted(set(args.clips) - {c.name for c in clips})
+            if missing:
+                raise ValueError(f"clips {missing} are not in {args.pack or args.corpus}")
+            clips = [c for c in clips if c.name in set(args.clips)]
+        return clips
+    if not args.clips:
+        raise ValueError("name --clips, or take them from --pack or --corpus")
+    return [load_named_clip(n) for n in args.clips]
+
+
 def load_named_clip(name: str):
     """A clip by name from any source (OMOMO name, deepmimic_<motion>, or a BVH stem)."""
     from hoijax.assets.reference import data_root
@@ -191,7 +215,7 @@ def _eval_expert(args) -> int:
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.eval.imitation import HOI_RULE, PHC_RULE, ClipResult, evaluate_clip, pd_tracking, summarize
 
-    clips = [load_named_clip(n) for n in args.clips]
+    clips = _eval_clips(args)
     offsets = fitted_skeleton().offsets
     info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend}
     if args.expert not in ("pd", "full_body", "hoi"):
@@ -283,7 +307,11 @@ def main(argv: list[str] | None = None) -> int:
     pl.set_defaults(func=_plan)
     ev = sub.add_parser("eval-expert", help="imitation metrics of an expert on clips (MuJoCo C or MJX)")
     ev.add_argument("--expert", default="pd", help="pd (PD tracking of the reference), full_body or hoi")
-    ev.add_argument("--clips", nargs="+", required=True, help="clip names (see `hoijax data list`)")
+    ev.add_argument("--clips", nargs="+", default=None,
+                    help="clip names (see `hoijax data list`); with --pack/--corpus, a selection of theirs")
+    ev.add_argument("--pack", default=None, help="take the clips from a clip pack (train_expert.py pack-hoi)")
+    ev.add_argument("--corpus", default=None, help="take the clips from a planner corpus pack's dynamic clips")
+    ev.add_argument("--split", default="train", choices=["train", "holdout"], help="the --corpus split")
     ev.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
     ev.add_argument("--checkpoint", default=None,
                     help="expert folder (default data/checkpoints/expert_full_body or expert_hoi_<object>)")

@@ -23,3 +23,23 @@ def test_eval_expert_without_a_trained_expert_is_a_one_line_error(capsys):
     assert main(["eval-expert", "--expert", "full_body", "--clips", "deepmimic_run"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "no trained 'full_body' expert is shipped yet" in err
+
+
+def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
+    import numpy as np
+
+    from hoijax.assets.scene import build_model
+    from hoijax.data.clip import from_arrays, save_clip_pack
+    from hoijax.envs.core import standing_height
+
+    h = standing_height(build_model(None)) + 0.002
+    T = 30
+    stand = lambda name, z: from_arrays(name, 30.0, np.stack([np.zeros(T), np.zeros(T), z], -1),  # noqa: E731
+                                        np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
+    pack = tmp_path / "pack.npz"
+    save_clip_pack(pack, [stand("stand", np.full(T, h)), stand("fly", h + np.linspace(0.0, 1.5, T))])
+    assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "walk"]) == 2
+    assert "['walk'] are not in" in capsys.readouterr().err
+    assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["clip"] for r in out["per_clip"]] == ["stand"] and out["per_clip"][0]["success"]
