@@ -66,3 +66,4 @@ gpu-wheels:
 	  --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
 	  --platform manylinux_2_34_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
 	  -d .whl $(GPU_WHEELS)
+	$(PY) experiments/slim_wheels.py .whl
