@@ -71,9 +71,9 @@ start() {  # BENCH_SECS: the env benchmark's time limit
   launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/planner" --minutes 60 --ckpt-every 1000
   launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10
+    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-4
   launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
-    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10
+    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-4
 }
 
 case "$1" in

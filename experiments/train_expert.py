@@ -49,6 +49,7 @@ def main(argv=None) -> int:
     p.add_argument("--minibatches", type=int, default=4)
     p.add_argument("--updates", type=int, default=10_000)
     p.add_argument("--minutes", type=float, default=None)
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default PPOConfig's, 5e-5)")
     p.add_argument("--hands", choices=["rigid", "articulated"], default=None,
                    help="default: rigid for full_body, articulated for hoi")
     p.add_argument("--ckpt-every", type=int, default=20)
@@ -68,7 +69,8 @@ def main(argv=None) -> int:
     from hoijax.train.expert import ExpertRunConfig, train_full_body, train_hoi
     from hoijax.train.ppo import PPOConfig
 
-    ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches)
+    ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
+                              **({"learning_rate": a.lr} if a.lr else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every)
     log = lambda m: print(m, flush=True)
