@@ -66,6 +66,15 @@ def test_window_sampler_speed_and_mask(corpus_path):
     np.testing.assert_allclose(raw[0, :60, rep.JOINT_ROT], src[0:120:2, rep.JOINT_ROT], atol=1e-4)
 
 
+def test_ema_decay_warms_up():
+    # (1 + t) / (10 + t): 0.1 at step 0, 0.5 at step 8, capped by the configured decay from step 8991 on
+    got = [float(TR.ema_decay(0.999, t)) for t in (0, 8, 90, 8991, 20000)]
+    np.testing.assert_allclose(got, [0.1, 0.5, 0.91, 0.999, 0.999], rtol=1e-6)
+    # after 800 steps the initial weights keep prod(decay) of the average: ~1e-21 with warm-up, 0.45 without
+    kept = np.prod([float(TR.ema_decay(0.999, t)) for t in range(800)])
+    assert kept < 1e-10 and 0.999 ** 800 > 0.4
+
+
 def test_training_resumes_exactly_and_exports(tmp_path, corpus_path):
     straight, resumed = tmp_path / "a", tmp_path / "b"
     quiet = lambda *_: None

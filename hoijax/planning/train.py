@@ -139,6 +139,13 @@ def init_state(cfg: PlannerConfig, key) -> TrainState:
     return TrainState(params, params, make_optimizer(cfg).init(params), jp.zeros((), jp.int32), k_run)
 
 
+def ema_decay(decay: float, step) -> jax.Array:
+    """EMA decay with warm-up, min(decay, (1 + t) / (10 + t)): a constant 0.999 would still hold 45% of the
+    random initial weights after 800 steps, so a short run's exported EMA would be mostly noise."""
+    t = jp.asarray(step, jp.float32)
+    return jp.minimum(jp.float32(decay), (1.0 + t) / (10.0 + t))
+
+
 @functools.lru_cache(maxsize=8)
 def _update_fn(cfg: PlannerConfig):
     """The jitted update for a config (cached, so resumed runs in one process compile once)."""
@@ -160,7 +167,8 @@ def _update_fn(cfg: PlannerConfig):
         (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, x0, mask, text, k_loss)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
-        ema = jax.tree.map(lambda e, p: cfg.ema_decay * e + (1 - cfg.ema_decay) * p, state.ema, params)
+        decay = ema_decay(cfg.ema_decay, state.step)
+        ema = jax.tree.map(lambda e, p: decay * e + (1 - decay) * p, state.ema, params)
         metrics = {"loss": loss, "grad_norm": optax.tree.norm(grads), "frames": jp.sum(mask)}
         return TrainState(params, ema, opt_state, state.step + 1, key), metrics
 
