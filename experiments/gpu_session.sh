@@ -43,10 +43,11 @@ stop_and_pack() {  # SECS RUN...
   secs=$1; shift
   sleep_until "$secs"
   for run in "$@"; do touch "$R/$run/STOP"; done
-  for i in $(seq 1 40); do  # each trainer saves and exits at its next step
+  for i in $(seq 1 "${STOP_TRIES:-40}"); do  # each trainer saves and exits at its next step
     alive=0; for run in "$@"; do pgrep -f -- "--run-dir $R/$run " >/dev/null && alive=1; done
     [ $alive = 0 ] && break; sleep 3
   done
+  for run in "$@"; do pkill -f -- "--run-dir $R/$run " && echo "$run: still busy (compiling?), killed"; done
   progress; pack_logs
   names=""
   for run in "$@"; do
@@ -80,7 +81,7 @@ case "$1" in
 start)
   start 160; sleep_until "$2"; progress; pack_logs ;;
 all)  # one call: a shorter bench, train, and stop + pack everything at SECS
-  start 120; stop_and_pack "$2" planner expert_full hoi_largetable ;;
+  start 160; STOP_TRIES=15 stop_and_pack "$2" planner expert_full hoi_largetable ;;
 wait)
   sleep_until "$2"; progress; pack_logs ;;
 stop)
