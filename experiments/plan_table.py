@@ -25,7 +25,7 @@ BODY_COLS = ["Skate_mm", "Float_mm", "Jitter_pos"]
 
 def baseline_body_metrics(folder: Path, n_onset: int) -> list[dict]:
     """Skate / float / jitter of the MDM baseline's plans from frame n_onset on (the onset of the prior our
-    plans of that style used), via plan_metrics with a stand-in object 100 m away (its object columns are dropped)."""
+    plans of that style used), via plan_metrics with a stand-in object 100 m away (object columns dropped)."""
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.clip import from_arrays
     from hoijax.eval.plan_metrics import plan_metrics
@@ -37,7 +37,8 @@ def baseline_body_metrics(folder: Path, n_onset: int) -> list[dict]:
         with np.load(f) as z:
             T = len(z["root_pos"])
             clip = from_arrays(f.stem, 30.0, z["root_pos"], z["root_quat"], z["dof"], object_name="none",
-                               object_pos=np.tile([100.0, 0.0, 0.0], (T, 1)), object_quat=np.tile([1.0, 0, 0, 0], (T, 1)))
+                               object_pos=np.tile([100.0, 0.0, 0.0], (T, 1)),
+                               object_quat=np.tile([1.0, 0, 0, 0], (T, 1)))
             m = plan_metrics(clip, offsets, far, n_onset, hands="LR")
         rows.append({"plan": f.stem, **{c: m[c] for c in BODY_COLS}})
     return rows

@@ -38,7 +38,8 @@ def slim(wheel: Path) -> tuple[int, int] | None:
                 continue
             data = src.read(info)
             if info.filename.endswith(".dist-info/RECORD"):  # keep RECORD naming only what is there
-                keep = {i.filename for i in src.infolist() if not any(fnmatch.fnmatch(i.filename, p) for p in pats)}
+                keep = {i.filename for i in src.infolist()
+                        if not any(fnmatch.fnmatch(i.filename, p) for p in pats)}
                 data = "\n".join(l for l in data.decode().splitlines() if l.split(",")[0] in keep).encode() + b"\n"
             dst.writestr(info, data)
     os.replace(tmp, wheel)
@@ -50,11 +51,11 @@ def check(folder: Path) -> None:
     with tempfile.TemporaryDirectory() as site:
         subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-index", "--no-deps", "--no-compile",
                         "--target", site, *map(str, sorted(folder.glob("mujoco*.whl")))], check=True)
-        code = ("import mujoco, mujoco.mjx as mjx, jax; assert mujoco.__file__.startswith(%r), mujoco.__file__\n"
+        code = (f"import mujoco, mujoco.mjx as mjx, jax; assert mujoco.__file__.startswith({site!r})\n"
                 "from hoijax.assets.scene import build_model\n"
                 "m = build_model('largetable'); d = mjx.step(mjx.put_model(m), mjx.make_data(m))\n"
-                "print('slim mujoco', mujoco.__version__, 'ok: nq', m.nq, 'qpos finite', bool(jax.numpy.isfinite(d.qpos).all()))"
-                % site)
+                "print('slim mujoco', mujoco.__version__, 'ok: nq', m.nq,\n"
+                "      'qpos finite', bool(jax.numpy.isfinite(d.qpos).all()))")
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([site, os.environ.get("PYTHONPATH", "")]))
         subprocess.run([sys.executable, "-c", code], check=True, env=env)
 

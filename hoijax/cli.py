@@ -83,7 +83,7 @@ def _sources() -> dict[str, list[str]]:
 
 
 def _eval_clips(args) -> list:
-    """eval-expert's clips: from a clip pack (--pack), a corpus pack's split (--corpus), or by name from the data."""
+    """eval-expert's clips: from a clip pack (--pack), a corpus pack's split (--corpus), or by name."""
     if args.pack and args.corpus:
         raise ValueError("give --pack or --corpus, not both")
     if args.pack or args.corpus:
