@@ -4,7 +4,7 @@
 # their weights back in later calls. Needs carried: .whl .devcarry data/cache/coacd (first call only).
 #
 #   bash experiments/gpu_session.sh start SECS          # install, bench, launch trainers; return after SECS
-#   bash experiments/gpu_session.sh all SECS            # start (shorter bench), then stop + pack all at SECS
+#   [RUNS='planner expert_full'] bash experiments/gpu_session.sh all SECS   # start, then stop + pack at SECS
 #   bash experiments/gpu_session.sh wait SECS           # keep the machine busy SECS, print progress
 #   bash experiments/gpu_session.sh stop SECS RUN...    # after SECS touch RUN/STOP, wait for exit, pack RUN's weights
 #                                                       # (for `planner`, its exported EMA checkpoint)
@@ -69,11 +69,12 @@ start() {  # BENCH_SECS: the env benchmark's time limit
     --variant capped rigid_hands_capped capped_60hz_arm05 capped_it2 --out "$OUT/bench_env.jsonl"
   timeout 75 python3 experiments/bench_plan.py --n 64 --respace 50 0 \
     --prior .devcarry/planner/prior_largetable_carry.npz --out "$OUT/bench_plan.jsonl"
-  launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
+  RUNS=${RUNS:-planner expert_full hoi_largetable}
+  [[ " $RUNS " == *" planner "* ]] && launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/planner" --minutes 60 --ckpt-every 1000
-  launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
+  [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-4
-  launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
+  [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
     --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-4
 }
 
@@ -81,7 +82,7 @@ case "$1" in
 start)
   start 160; sleep_until "$2"; progress; pack_logs ;;
 all)  # one call: a shorter bench, train, and stop + pack everything at SECS
-  start 160; STOP_TRIES=15 stop_and_pack "$2" planner expert_full hoi_largetable ;;
+  start 160; STOP_TRIES=15 stop_and_pack "$2" $RUNS ;;
 wait)
   sleep_until "$2"; progress; pack_logs ;;
 stop)
