@@ -53,10 +53,16 @@ def main(argv=None) -> int:
     p.add_argument("--styles", nargs="+", default=STYLES)
     p.add_argument("--categories", nargs="+", default=CATEGORIES)
     a = p.parse_args(argv)
+    from hoijax.atomic import write_bytes
     from hoijax.planning.runner import DEFAULT_CHECKPOINT, PlanRequest, run_plans
 
     ckpt = a.checkpoint or DEFAULT_CHECKPOINT
     table = []
+    a.out.mkdir(parents=True, exist_ok=True)
+
+    def save():  # after every cell, so a stopped run keeps what it measured
+        write_bytes(a.out / "table.json", json.dumps({"checkpoint": str(ckpt), "n": a.n, "respace": a.respace,
+                                                      "rows": table}, indent=1).encode())
     for style in a.styles:
         for cat in a.categories:
             out = run_plans(PlanRequest(style=style, obj=cat, n=a.n, respace=a.respace, checkpoint=ckpt,
@@ -64,6 +70,7 @@ def main(argv=None) -> int:
             m = json.loads((out / "metrics.json").read_text())
             table.append({"style": style, "category": cat, "prior": m["prior"],
                           **{c: float(np.mean([r[c] for r in m["plans"]])) for c in HOI_COLS + BODY_COLS}})
+            save()
         out = run_plans(PlanRequest(style=style, obj=a.categories[0], n=a.n, respace=a.respace, checkpoint=ckpt,
                                     out=a.out / f"{style}_mdm", baseline=True, render=False))
         with np.load(a.out / f"{style}_{a.categories[0]}" / "plan_00.npz") as z:
@@ -71,9 +78,7 @@ def main(argv=None) -> int:
         rows = baseline_body_metrics(out, onset)
         table.append({"style": style, "category": "MDM baseline", "prior": "none",
                       **{c: float(np.mean([r[c] for r in rows])) for c in BODY_COLS}})
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "table.json").write_text(json.dumps({"checkpoint": str(ckpt), "n": a.n, "respace": a.respace,
-                                                  "rows": table}, indent=1))
+        save()
     cols = HOI_COLS + BODY_COLS
     print("| style | category | prior | " + " | ".join(cols) + " |")
     print("| --- | --- | --- | " + " | ".join("---" for _ in cols) + " |")
