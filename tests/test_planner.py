@@ -66,6 +66,11 @@ def test_window_sampler_speed_and_mask(corpus_path):
     np.testing.assert_allclose(raw[0, :60, rep.JOINT_ROT], src[0:120:2, rep.JOINT_ROT], atol=1e-4)
 
 
+def test_run_wall_time_adds_resumed_segments():
+    rows = [{"wall_s": 10.0}, {"wall_s": 20.0}, {"wall_s": 5.0}, {"wall_s": 7.5}, {"wall_s": 3.0}]
+    assert TR.run_wall_s(rows) == 20.0 + 7.5 + 3.0 and TR.run_wall_s([]) == 0.0
+
+
 def test_ema_decay_warms_up():
     # (1 + t) / (10 + t): 0.1 at step 0, 0.5 at step 8, capped by the configured decay from step 8991 on
     got = [float(TR.ema_decay(0.999, t)) for t in (0, 8, 90, 8991, 20000)]

@@ -266,6 +266,17 @@ def train(run_dir: Path, corpus_path: Path, text_embed, cfg: PlannerConfig = Pla
     return state, norm
 
 
+def run_wall_s(rows: list[dict]) -> float:
+    """Training wall time over every segment of a resumed run (`wall_s` restarts at each resume)."""
+    total, last = 0.0, 0.0
+    for r in rows:
+        w = float(r.get("wall_s", 0.0))
+        if w < last:
+            total += last
+        last = w
+    return total + last
+
+
 def read_log(run_dir: Path) -> list[dict]:
     path = Path(run_dir) / "log.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
@@ -311,7 +322,7 @@ def export_checkpoint(run_dir: Path, out_dir: Path, card: str, extra: dict | Non
     manifest = {"model": "MDM-style trans_enc denoiser (hoijax.planning.denoiser), EMA weights",
                 "steps": int(state.step), "params": int(sum(np.size(a) for a in jax.tree.leaves(state.ema))),
                 "final_loss_mean_last_10": float(np.mean([r["loss"] for r in rows[-10:]])) if rows else None,
-                "wall_s": float(sum(r.get("wall_s", 0) for r in rows[-1:])), "card": card,
+                "wall_s": round(run_wall_s(rows), 1), "card": card,
                 "date": time.strftime("%Y-%m-%d"), "data": corpus, "config": config_dict(cfg), **(extra or {})}
     write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
     return out_dir
