@@ -1,5 +1,5 @@
 """The shipped planner checkpoint: its manifest says what trained it, and it denoises real motion far better
-than its own initialisation does (so it is trained, not a placeholder)."""
+than its own initialisation does, so what ships has learned from the corpus."""
 
 import json
 
