@@ -66,6 +66,16 @@ def test_window_sampler_speed_and_mask(corpus_path):
     np.testing.assert_allclose(raw[0, :60, rep.JOINT_ROT], src[0:120:2, rep.JOINT_ROT], atol=1e-4)
 
 
+def test_a_stop_file_ends_training_at_the_next_step_with_a_checkpoint(tmp_path, corpus_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "STOP").touch()
+    s, _ = TR.train(run, corpus_path, fake_embed, TINY, steps=4, log_every=2, ckpt_every=2, log=lambda *_: None)
+    assert int(s.step) == 1 and not (run / "STOP").exists()
+    restored, _ = TR.restore_state(run, TR.init_state(TINY, jax.random.PRNGKey(1)))
+    assert int(restored.step) == 1
+
+
 def test_run_wall_time_adds_resumed_segments():
     rows = [{"wall_s": 10.0}, {"wall_s": 20.0}, {"wall_s": 5.0}, {"wall_s": 7.5}, {"wall_s": 3.0}]
     assert TR.run_wall_s(rows) == 20.0 + 7.5 + 3.0 and TR.run_wall_s([]) == 0.0
