@@ -24,10 +24,11 @@ if mode == "worker":
 sys.path.insert(0, os.path.dirname(__file__))
 from multidevice_ppo import run  # noqa: E402
 
-from hoijax.train.ppo import env_mesh  # noqa: E402
+from hoijax.train.ppo import agreed, env_mesh  # noqa: E402
 
 if __name__ == "__main__":
     assert jax.device_count() == 2, jax.devices()
     params, reward, shards = run(env_mesh())
+    stop = agreed(jax.process_index() == 0)  # process 0 says stop, process 1 does not: both must stop
     print(json.dumps({"process": jax.process_index(), "params": params[:64].tolist(), "sum": float(params.sum()),
-                      "reward": reward, "shards": shards}))
+                      "reward": reward, "shards": shards, "stop": stop}))

@@ -116,7 +116,7 @@ def test_two_processes_match_one():
     for w, (out, err) in zip(workers, outs, strict=True):
         assert w.returncode == 0, err[-2000:]
         res = json.loads(out.strip().splitlines()[-1])
-        assert res["shards"] == 2
+        assert res["shards"] == 2 and res["stop"] is True  # process 0's stop decision reached both
         np.testing.assert_allclose(res["params"], ref["params"], atol=1e-5)
         assert abs(res["sum"] - ref["sum"]) < 1e-3 and abs(res["reward"] - ref["reward"]) < 1e-5
 

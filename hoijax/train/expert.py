@@ -28,7 +28,7 @@ from hoijax.data.library import MotionLibrary, build_library
 from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.planning import representation as rep
 from hoijax.train import checkpoint
-from hoijax.train.ppo import PPOConfig, PPOState, make_ppo
+from hoijax.train.ppo import PPOConfig, PPOState, agreed, make_ppo
 
 BODY_DOF, FINGER_DOF = np.array(names.BODY_DOF), np.array(names.FINGER_DOF)
 DYNAMIC_SOURCES = ("deepmimic", "bandai", "bandai2", "cmu", "omomo")
@@ -213,10 +213,10 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
                 log(f"[expert] {json.dumps(row)}")
             if int(s.updates) % cfg.ckpt_every == 0 and writer:
                 save_run(run_dir, s, meta)
-            if minutes is not None and now - t0 > 60 * minutes:
-                break
-            if checkpoint.stop_requested(run_dir):
-                log(f"[expert] {run_dir / checkpoint.STOP_FILE} found: stopping at update {int(s.updates)}")
+            # process 0 decides (its clock, its STOP file) and every process follows
+            out_of_time = minutes is not None and now - t0 > 60 * minutes
+            if agreed(writer and (out_of_time or checkpoint.stop_requested(run_dir))):
+                log(f"[expert] stopping at update {int(s.updates)} ({'time' if out_of_time else 'STOP file'})")
                 break
     if writer:
         save_run(run_dir, s, meta)

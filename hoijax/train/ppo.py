@@ -93,6 +93,16 @@ def env_mesh(devices=None) -> Mesh:
     return Mesh(np.asarray(jax.devices() if devices is None else devices), ("envs",))
 
 
+def agreed(flag: bool) -> bool:
+    """Process 0's `flag` on every process. A multi-process run that stopped on each process's own clock or
+    STOP file would leave the others waiting in the next update's collectives."""
+    if jax.process_count() == 1:
+        return bool(flag)
+    from jax.experimental import multihost_utils
+
+    return bool(multihost_utils.broadcast_one_to_all(np.asarray(flag, np.int32)))
+
+
 def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: Mesh | None = None):
     """(init(key) -> PPOState, update(PPOState) -> (PPOState, metrics)); update is jitted.
 
