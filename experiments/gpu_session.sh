@@ -69,9 +69,9 @@ start() {  # BENCH_SECS: the env benchmark's time limit
   [[ " $RUNS " == *" planner "* ]] && launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/planner" --minutes 60 --ckpt-every 1000
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-4
+    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 5e-5
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
-    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-4
+    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 5e-5
 }
 
 bench() {  # ENV_SECS PLAN_SECS

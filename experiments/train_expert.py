@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     p.add_argument("--minibatches", type=int, default=4)
     p.add_argument("--updates", type=int, default=10_000)
     p.add_argument("--minutes", type=float, default=None)
-    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default PPOConfig's, 5e-5)")
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default PPOConfig's, 2e-5)")
     p.add_argument("--hands", choices=["rigid", "articulated"], default=None,
                    help="default: rigid for full_body, articulated for hoi")
     p.add_argument("--ckpt-every", type=int, default=20)

@@ -129,3 +129,19 @@ def test_stored_log_probs_match_the_loss_when_nothing_changes():
     init, update = make_ppo(env, pcfg, cfg)
     s, m = update(init(jax.random.PRNGKey(2)))
     assert abs(float(m["approx_kl"])) < 1e-5 and float(m["clip_frac"]) == 0.0
+
+
+def test_first_update_fits_only_the_normalizer():
+    """Update 1 (normalizer_warmup 1) leaves policy, value and Adam state as they were; update 2 moves them."""
+    env = Reach2D()
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
+    cfg = PPOConfig(num_envs=8, horizon=4, num_epochs=1, num_minibatches=1, learning_rate=1e-2, value_hidden=(8,))
+    init, update = make_ppo(env, pcfg, cfg)
+    s0 = init(jax.random.PRNGKey(3))
+    s1, _ = update(s0)
+    leaves = jax.tree.leaves
+    same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(leaves(a), leaves(b), strict=True))
+    assert same(s1.policy, s0.policy) and same(s1.value, s0.value) and same(s1.opt_state, s0.opt_state)
+    assert float(s1.norm.count) == 1 + 8 * 4 and not np.allclose(s1.norm.mean, 0)  # the statistics were fitted
+    s2, _ = update(s1)
+    assert not same(s2.policy, s1.policy) and not same(s2.value, s1.value)

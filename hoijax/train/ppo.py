@@ -6,8 +6,9 @@ env resets by reference-state initialisation on every episode end (a fresh clip 
 stored first state), and the whole training state must checkpoint and resume mid-run (train/checkpoint).
 
 Settings follow rl_games as PHC/InterMimic use it where they matter: gamma 0.99, lambda 0.95, horizon 32,
-clip 0.2, fixed exploration std, observation normalisation (updated from each rollout), large minibatches,
-normalised advantages, gradient clipping. Episode ends by time or clip end are treated as terminal.
+clip 0.2, Adam at 2e-5, fixed exploration std, observation normalisation (updated from each rollout; the
+first update fits it alone), large minibatches, normalised advantages, gradient clipping.
+Episode ends by time or clip end are treated as terminal.
 Any env with `reset(key) -> State`, `step(State, action) -> State` (State with obs, reward, done,
 metrics) and `observation_size` / `action_size` works (a toy env tests the algorithm). An env that holds
 large arrays (a motion library) exposes them as `env.data()` and `env.bind(data) -> env`: they are then
@@ -47,7 +48,11 @@ class PPOConfig:
     clip_eps: float = 0.2
     value_coef: float = 1.0
     entropy_coef: float = 0.0  # the std is fixed: no entropy bonus
-    learning_rate: float = 5e-5
+    learning_rate: float = 2e-5  # PHC's and InterMimic's rl_games rate
+    # updates that only fit the observation normaliser (policy, value and Adam state left as they were):
+    # the first rollout is otherwise normalised by the initial statistics (mean 0, var 1), and the first
+    # gradient steps on raw observations moved the mean action by ~0.3 (KL ~1e3 at log-std -2.9, H100 run)
+    normalizer_warmup: int = 1
     max_grad_norm: float = 1.0
     value_hidden: tuple[int, ...] = (1024, 512)
     reward_scale: float = 1.0
@@ -210,6 +215,9 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         key, k_ep = jax.random.split(key)
         (params, opt_state), infos = jax.lax.scan(epoch, ((s.policy, s.value), s.opt_state),
                                                   jax.random.split(k_ep, cfg.num_epochs))
+        live = s.updates >= cfg.normalizer_warmup
+        keep = lambda new, old: jax.tree.map(lambda n, o: jp.where(live, n, o), new, old)
+        params, opt_state = keep(params, (s.policy, s.value)), keep(opt_state, s.opt_state)
         metrics = {k: jp.mean(v) for k, v in infos.items()}
         metrics.update(reward=jp.mean(traj["episode_reward"]), done_frac=jp.mean(traj["done"]),
                        value=jp.mean(traj["value"]))
