@@ -21,6 +21,7 @@ STYLES = ["run", "jump", "highkick", "dance"]
 CATEGORIES = ["smallbox", "clothesstand_left", "clothesstand_right", "largetable_carry", "largetable_overhead"]
 HOI_COLS = ["C_pct", "C_cons_cm", "Pene_obj_cm"]
 BODY_COLS = ["Skate_mm", "Float_mm", "Jitter_pos"]
+SIG_COLS = ["Speed_mps", "Pelvis_dz_cm", "Foot_max_cm"]  # plan_metrics.style_signature: does the style show?
 
 
 def baseline_body_metrics(folder: Path, n_onset: int) -> list[dict]:
@@ -40,7 +41,7 @@ def baseline_body_metrics(folder: Path, n_onset: int) -> list[dict]:
                                object_pos=np.tile([100.0, 0.0, 0.0], (T, 1)),
                                object_quat=np.tile([1.0, 0, 0, 0], (T, 1)))
             m = plan_metrics(clip, offsets, far, n_onset, hands="LR")
-        rows.append({"plan": f.stem, **{c: m[c] for c in BODY_COLS}})
+        rows.append({"plan": f.stem, **{c: m[c] for c in BODY_COLS + SIG_COLS}})
     return rows
 
 
@@ -69,7 +70,8 @@ def main(argv=None) -> int:
                                         out=a.out / f"{style}_{cat}", render=cat == a.categories[0]))
             m = json.loads((out / "metrics.json").read_text())
             table.append({"style": style, "category": cat, "prior": m["prior"],
-                          **{c: float(np.mean([r[c] for r in m["plans"]])) for c in HOI_COLS + BODY_COLS}})
+                          **{c: float(np.mean([r[c] for r in m["plans"]]))
+                             for c in HOI_COLS + BODY_COLS + SIG_COLS}})
             save()
         out = run_plans(PlanRequest(style=style, obj=a.categories[0], n=a.n, respace=a.respace, checkpoint=ckpt,
                                     out=a.out / f"{style}_mdm", baseline=True, render=False))
@@ -77,9 +79,9 @@ def main(argv=None) -> int:
             onset = int(z["n_onset"])
         rows = baseline_body_metrics(out, onset)
         table.append({"style": style, "category": "MDM baseline", "prior": "none",
-                      **{c: float(np.mean([r[c] for r in rows])) for c in BODY_COLS}})
+                      **{c: float(np.mean([r[c] for r in rows])) for c in BODY_COLS + SIG_COLS}})
         save()
-    cols = HOI_COLS + BODY_COLS
+    cols = HOI_COLS + BODY_COLS + SIG_COLS
     print("| style | category | prior | " + " | ".join(cols) + " |")
     print("| --- | --- | --- | " + " | ".join("---" for _ in cols) + " |")
     for r in table:

@@ -145,6 +145,23 @@ def test_jitter_of_cubic_is_six_c():
     assert float(jax.jit(pm.jitter_pos)(jp.asarray(pos[..., :2] * 0 + 1.0), FPS)) == 0.0
 
 
+def test_style_signature_of_a_hop_forward():
+    """Pelvis moving 2 m/s forward, rising 30 cm in a parabola; one toe lifted to 0.9 m on one frame."""
+    T = 31
+    t = np.arange(T) / FPS
+    pos = np.zeros((T, 52, 3))
+    pos[:, :, 0] = (2.0 * t)[:, None]
+    pos[:, 0, 2] = 0.9 + 1.2 * t * (1.0 - t)  # apex +0.3 m at t = 0.5 s
+    pos[10, names.BODY_INDEX["R_Toe"], 2] = 0.9
+    sig = jax.jit(pm.style_signature)(jp.asarray(pos, jp.float32), FPS)
+    assert float(sig["Speed_mps"]) == pytest.approx(2.0, rel=1e-4)
+    assert float(sig["Pelvis_dz_cm"]) == pytest.approx(30.0, abs=0.05)
+    assert float(sig["Foot_max_cm"]) == pytest.approx(90.0, abs=1e-3)
+    # frames masked out do not count: without frame 10 the feet stay on the floor
+    valid = np.arange(T) != 10
+    assert float(pm.style_signature(jp.asarray(pos, jp.float32), FPS, valid)["Foot_max_cm"]) == pytest.approx(0.0)
+
+
 def test_masked_frames_do_not_count():
     """Padding a segment with arbitrary frames and masking them out leaves every kernel's value unchanged."""
     rng = np.random.default_rng(3)

@@ -165,6 +165,25 @@ def jitter_pos(joint_pos, fps: float, valid=None):
 # On a clip
 
 
+FOOT_IDS = np.array([names.BODY_INDEX[b] for b in ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe")])
+
+
+def style_signature(body_pos, fps: float, valid=None, floor_z: float = 0.0):
+    """What a dynamic style does to the body (not a Table 1 column; it shows whether plans follow the text):
+    mean planar pelvis speed (m/s; running is fast), pelvis height range (cm; jumping moves it) and the
+    highest ankle/toe above the floor (cm; a high kick lifts one), over the valid frames of (T, 52, 3)."""
+    T = body_pos.shape[0]
+    w = _mask(valid, T)
+    pelvis = body_pos[:, 0]
+    step = jp.linalg.norm(pelvis[1:, :2] - pelvis[:-1, :2], axis=-1) * fps
+    z = pelvis[:, 2]
+    big = jp.float32(1e6)
+    feet = jp.max(body_pos[:, FOOT_IDS, 2], -1) - floor_z
+    return {"Speed_mps": _masked_mean(step, w[1:] & w[:-1]),
+            "Pelvis_dz_cm": 100 * (jp.max(jp.where(w, z, -big)) - jp.min(jp.where(w, z, big))),
+            "Foot_max_cm": 100 * jp.max(jp.where(w, feet, -big))}
+
+
 def contacting_hands(hand_contact: np.ndarray) -> str:
     """The hands C_cons is measured in: each hand in contact on at least half of the segment's frames,
     else the one in contact on more frames (left on a tie)."""
@@ -208,7 +227,8 @@ def plan_metrics(clip, offsets, surface_obj, n_onset: int, *, hands: str | None 
     contacting hands (`contacting_hands`). The segment is padded (last frame repeated, masked out) to a
     multiple of `bucket` frames, so one compiled program serves every length in a bucket.
     Returns C_pct (%), C_frac (the fraction Table 1 prints), C_cons_cm, Pene_obj_cm, Skate_mm, Float_mm,
-    Jitter_pos (m/s^3), and the frames and hands used.
+    Jitter_pos (m/s^3), the style_signature (Speed_mps, Pelvis_dz_cm, Foot_max_cm), and the frames and hands
+    used.
     """
     if not clip.has_object:
         raise ValueError(f"clip {clip.name}: no object pose, planning metrics need one")
@@ -245,6 +265,7 @@ def plan_metrics(clip, offsets, surface_obj, n_onset: int, *, hands: str | None 
                            jp.asarray(surface_obj), soles, jp.arange(n + pad) < n, jp.float32(clip.fps), tol,
                            tuple(int(i) for i in cfg.jitter_bodies))
     out = jax.device_get(out)
+    sig = jax.device_get(style_signature(body_pos, jp.float32(clip.fps), jp.arange(n + pad) < n, cfg.floor_z))
     if cfg.contact_source == "flags":
         bc = np.asarray(clip.body_contact)[n_onset:]
         hc = np.stack([bc[:, HAND_IDS[s]].any(-1) for s in "LR"], -1)
@@ -260,6 +281,7 @@ def plan_metrics(clip, offsets, surface_obj, n_onset: int, *, hands: str | None 
         "Skate_mm": float(out["Skate_mm"]),
         "Float_mm": float(out[f"Float_mm_{cfg.float_points}"]),
         "Jitter_pos": float(out["Jitter_pos"]),
+        **{k: float(v) for k, v in sig.items()},
         "frames": n,
         "hands": hands,
     }
