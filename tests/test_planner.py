@@ -103,7 +103,11 @@ def test_training_resumes_exactly_and_exports(tmp_path, corpus_path):
     out = TR.export_checkpoint(resumed, tmp_path / "ckpt", card="cpu (test)")
     cfg, params, norm = TR.load_planner(out)
     assert cfg == TINY and (out / "loss.png").exists() and (out / "manifest.json").exists()
-    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(s_b.ema), strict=True):
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(s_b.ema), strict=True):  # stored as float16
+        assert a.dtype == np.float32
+        np.testing.assert_array_equal(a, np.asarray(b).astype(np.float16).astype(np.float32))
+    full = TR.export_checkpoint(resumed, tmp_path / "ckpt32", card="cpu (test)", store_dtype="float32")
+    for a, b in zip(jax.tree.leaves(TR.load_planner(full)[1]), jax.tree.leaves(s_b.ema), strict=True):
         np.testing.assert_array_equal(a, b)
     # a run brought back without its optimizer moments (weights.* only) restores params and EMA exactly
     light = tmp_path / "c"

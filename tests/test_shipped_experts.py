@@ -30,13 +30,22 @@ def test_export_and_load_round_trip(tmp_path):
     assert manifest["layout"] == LAYOUT["hoi"] and manifest["clips"] == ["a", "b"]
     assert manifest["train_wall_s"] == pytest.approx(1.5)
     assert (out / "curve.png").stat().st_size > 1000
+    # stored as float16, read back as float32: equal to the float16 rounding of the trained weights
+    assert manifest["stored_dtype"] == "float16"
     for a, b in zip(jax.tree.leaves(policy), jax.tree.leaves(policy2), strict=True):
-        np.testing.assert_array_equal(a, b)
+        assert b.dtype == np.float32
+        np.testing.assert_array_equal(np.asarray(a).astype(np.float16).astype(np.float32), b)
     np.testing.assert_array_equal(norm2.mean, np.arange(7.0))
     obs = jp.ones(7)
     a1, _ = apply_policy(policy, norm, obs, True, jax.random.PRNGKey(0), pcfg)
     a2, _ = apply_policy(policy2, norm2, obs, True, jax.random.PRNGKey(0), cfg2)
-    np.testing.assert_allclose(a1, a2, atol=1e-6)
+    np.testing.assert_allclose(a1, a2, atol=2e-3)
+    full = export_expert(run, tmp_path / "ckpt32", card="cpu (test)", store_dtype="float32")
+    for a, b in zip(jax.tree.leaves(policy), jax.tree.leaves(load_expert(full)[1]), strict=True):
+        np.testing.assert_array_equal(a, b)
+    size = lambda d: (d / "policy.msgpack").stat().st_size
+    n = sum(np.size(a) for a in jax.tree.leaves(policy))
+    assert abs(size(full) - size(out) - 2 * n) <= 16  # 2 bytes less a weight (msgpack headers aside)
     # a checkpoint of another observation layout is refused by name
     m = json.loads((out / "manifest.json").read_text())
     m["layout"]["obs"] = "intermimic-3198/0"

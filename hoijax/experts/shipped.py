@@ -75,8 +75,10 @@ def _with_rate(rows: list[dict]) -> list[dict]:
     return out
 
 
-def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None = None) -> Path:
-    """Write the shippable policy of a run (its `weights` or `ppo` checkpoint) with manifest and curve."""
+def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None = None,
+                  store_dtype: str = "float16") -> Path:
+    """Write the shippable policy of a run (its `weights` or `ppo` checkpoint; MLP weights stored as
+    `store_dtype`, the normaliser as float32) with manifest and curve."""
     from hoijax.train import checkpoint
 
     run_dir, out_dir = Path(run_dir), Path(out_dir)
@@ -91,7 +93,8 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     kind = meta["expert"]
     rows = [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines() if x.strip()] \
         if (run_dir / "log.jsonl").exists() else []
-    blob = {"policy": serialization.to_state_dict(jax.device_get(tree["policy"])),
+    blob = {"policy": checkpoint.cast_floats(serialization.to_state_dict(jax.device_get(tree["policy"])),
+                                             np.dtype(store_dtype)),
             "norm": {k: np.asarray(getattr(tree["norm"], k)) for k in ("mean", "var", "count")},
             "config": json.dumps(dataclasses.asdict(pcfg))}
     write_bytes(out_dir / "policy.msgpack", serialization.msgpack_serialize(blob))
@@ -104,7 +107,8 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                 "trained": updates > 0, "ppo_updates": updates, "env_steps": env_steps,
                 "train_wall_s": round(float(wall), 1),
                 "clips": meta.get("clips", []), "run_config": meta.get("config", {}),
-                "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card}
+                "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card,
+                "stored_dtype": str(np.dtype(store_dtype))}
     write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
     return out_dir
 
@@ -121,6 +125,8 @@ def load_expert(path: Path) -> tuple[PolicyConfig, dict, Normalizer, dict]:
     blob = serialization.msgpack_restore((path / "policy.msgpack").read_bytes())
     pcfg = _policy_config(json.loads(blob["config"]))
     template, _ = init_policy(jax.random.PRNGKey(0), pcfg)
-    policy = serialization.from_state_dict(template, blob["policy"])
+    from hoijax.train.checkpoint import cast_floats
+
+    policy = serialization.from_state_dict(template, cast_floats(blob["policy"], np.float32))
     n = blob["norm"]
     return pcfg, policy, Normalizer(np.asarray(n["mean"]), np.asarray(n["var"]), np.asarray(n["count"])), manifest

@@ -304,16 +304,19 @@ def plot_loss(rows: list[dict], path: Path, title: str) -> None:
     os.replace(tmp, path)
 
 
-def export_checkpoint(run_dir: Path, out_dir: Path, card: str, extra: dict | None = None) -> Path:
-    """The shippable planner: EMA params + normaliser + config (`planner.msgpack`), manifest, loss curve."""
+def export_checkpoint(run_dir: Path, out_dir: Path, card: str, extra: dict | None = None,
+                      store_dtype: str = "float16") -> Path:
+    """The shippable planner: EMA params (stored as `store_dtype`) + normaliser + config (`planner.msgpack`),
+    manifest, loss curve."""
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     cfg = config_from_dict(json.loads((run_dir / "config.json").read_text()))
     restored = restore_state(run_dir, init_state(cfg, jax.random.PRNGKey(0)))
     if restored is None:
         raise FileNotFoundError(f"{run_dir} has no saved state (state.index.json or weights.index.json) to export")
     state, norm = restored
-    blob = {"params": serialization.to_state_dict(jax.device_get(state.ema)),
-            "norm": {k: np.asarray(v) for k, v in norm.items()}, "config": json.dumps(config_dict(cfg))}
+    params = checkpoint.cast_floats(serialization.to_state_dict(jax.device_get(state.ema)), np.dtype(store_dtype))
+    blob = {"params": params, "norm": {k: np.asarray(v) for k, v in norm.items()},
+            "config": json.dumps(config_dict(cfg))}
     write_bytes(out_dir / "planner.msgpack", serialization.msgpack_serialize(blob))
     rows = read_log(run_dir)
     plot_loss(rows, out_dir / "loss.png", f"planner denoiser, {int(state.step)} steps ({card})")
@@ -323,7 +326,8 @@ def export_checkpoint(run_dir: Path, out_dir: Path, card: str, extra: dict | Non
                 "steps": int(state.step), "params": int(sum(np.size(a) for a in jax.tree.leaves(state.ema))),
                 "final_loss_mean_last_10": float(np.mean([r["loss"] for r in rows[-10:]])) if rows else None,
                 "wall_s": round(run_wall_s(rows), 1), "card": card,
-                "date": time.strftime("%Y-%m-%d"), "data": corpus, "config": config_dict(cfg), **(extra or {})}
+                "date": time.strftime("%Y-%m-%d"), "data": corpus, "config": config_dict(cfg),
+                "stored_dtype": str(np.dtype(store_dtype)), **(extra or {})}
     write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
     return out_dir
 
@@ -337,5 +341,5 @@ def load_planner(ckpt_dir: Path) -> tuple[PlannerConfig, dict, dict]:
     blob = serialization.msgpack_restore(path.read_bytes())
     cfg = config_from_dict(json.loads(blob["config"]))
     template = init_params(jax.random.PRNGKey(0), cfg.denoiser)
-    params = serialization.from_state_dict(template, blob["params"])
+    params = serialization.from_state_dict(template, checkpoint.cast_floats(blob["params"], np.float32))
     return cfg, params, {k: np.asarray(v) for k, v in blob["norm"].items()}

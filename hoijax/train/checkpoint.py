@@ -89,3 +89,12 @@ def stop_requested(run_dir: str | Path) -> bool:
         return False
     path.unlink(missing_ok=True)
     return True
+
+
+def cast_floats(tree, dtype):
+    """Every floating leaf of `tree` (a state dict of arrays) as numpy `dtype`; other leaves unchanged.
+
+    Shipped inference weights are stored as float16 (half the bytes: every GPU call carries the tracked
+    tree, and a call carries at most 64 MiB in all) and read back as float32."""
+    return jax.tree.map(lambda a: np.asarray(a, dtype) if np.issubdtype(np.asarray(a).dtype, np.floating)
+                        else a, tree)
