@@ -103,9 +103,9 @@ start() {
   [[ " $RUNS " == *" planner "* ]] && launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/planner" --minutes 60 --ckpt-every 1000
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 5e-5
+    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 5e-5 --action residual
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
-    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 5e-5
+    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 5e-5 --action residual
   return 0
 }
 

@@ -53,6 +53,8 @@ def main(argv=None) -> int:
     p.add_argument("--hands", choices=["rigid", "articulated"], default=None,
                    help="default: rigid for full_body, articulated for hoi")
     p.add_argument("--ckpt-every", type=int, default=20)
+    p.add_argument("--action", choices=["absolute", "residual"], default="absolute",
+                   help="PD targets: offset + scale * a (PHC/InterMimic) or the led reference + a")
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process / multi-host runs)")
     p.add_argument("--num-processes", type=int, default=1)
     p.add_argument("--process-id", type=int, default=0)
@@ -72,7 +74,7 @@ def main(argv=None) -> int:
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
                               **({"learning_rate": a.lr} if a.lr else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
-    cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every)
+    cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action)
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":
         train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log)

@@ -223,7 +223,7 @@ def _eval_expert(args) -> int:
     obj = args.object or next((c.object_name for c in clips if c.object_name), None)
     if args.expert == "hoi" and obj is None:
         raise ValueError("--expert hoi needs clips with an object (or --object)")
-    policy = None
+    policy, action = None, "absolute"
     if args.expert != "pd":
         from hoijax.experts.shipped import CHECKPOINTS, load_expert
 
@@ -233,8 +233,9 @@ def _eval_expert(args) -> int:
             raise ValueError(f"no trained {args.expert!r} expert is shipped yet ({path} has no policy.msgpack); "
                              "--expert pd evaluates PD tracking of the reference")
         pcfg, policy, norm, manifest = load_expert(path)
+        action = manifest.get("action", "absolute")
         info |= {"checkpoint": str(path), "ppo_updates": manifest["ppo_updates"],
-                 "env_steps": manifest["env_steps"]}
+                 "env_steps": manifest["env_steps"], "action": action}
     if args.expert == "pd" and args.backend == "c":
         scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
         m = build_model(None, scene)
@@ -246,10 +247,10 @@ def _eval_expert(args) -> int:
 
         lib = build_library(clips if args.backend == "mjx" else clips[:1], offsets)
         if args.expert == "hoi":
-            env = make_hoi_env(lib, obj)
+            env = make_hoi_env(lib, obj, action)
             rule, pts = HOI_RULE, np.asarray(env.object_points)
         else:
-            env = make_env(lib, args.hands)
+            env = make_env(lib, args.hands, action)
             rule, pts = PHC_RULE, None
         if args.backend == "mjx":
             act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)

@@ -45,3 +45,39 @@ def test_reference_state_init_matches_the_reference(env_and_lib):
     # a bad library rate is a clear error
     with pytest.raises(ValueError, match="motion library is at 60.0 fps"):
         ImitationEnv(lib.replace(fps=60.0), env.cfg, env.mj_model)
+
+
+def test_residual_actions_start_from_the_led_reference(env_and_lib):
+    """ActionConfig 'residual': a = 0 gives the reference's next pose led by kd/kp x its joint velocity."""
+    import dataclasses
+
+    from hoijax.envs.imitation import ActionConfig
+    from hoijax.eval.imitation import mjx_pd_act
+
+    env, lib = env_and_lib
+    cfg = dataclasses.replace(env.cfg, action=ActionConfig(mode="residual", residual_scale=0.5))
+    res = ImitationEnv(lib, cfg, env.mj_model)
+    s = res.reset_at(jp.asarray(0), jp.asarray(0.5), jax.random.PRNGKey(0))
+    s = s.replace(info={**s.info, "step": jp.asarray(3, jp.int32)})
+    ref = reference_at(lib, s.info["clip"], 0.5 + 4 / 30.0)
+    m = env.mj_model
+    kd_over_kp = m.dof_damping[res._vdof] / m.actuator_gainprm[:, 0]
+    np.testing.assert_allclose(kd_over_kp, 0.1, rtol=1e-6)  # the reference humanoid's gains: kd = kp / 10
+    want = np.asarray(ref["dof"])[res._act_dof] + 0.1 * np.asarray(ref["dof_vel"])[res._act_dof]
+    body = res._body_act
+    got = np.asarray(res.pd_targets(jp.zeros(63), s.info))
+    np.testing.assert_allclose(got[body], want[body], atol=1e-5)
+    np.testing.assert_allclose(np.delete(got, body), np.delete(np.asarray(res._ctrl_base), body))  # fingers
+    a = jp.linspace(-2.0, 2.0, 63)  # clipped to [-1, 1], then 0.5 rad per unit
+    np.testing.assert_allclose(np.asarray(res.pd_targets(a, s.info))[body] - got[body],
+                               0.5 * np.clip(np.asarray(a), -1, 1), atol=1e-5)
+    # the PD-tracking baseline's action still targets the reference's next pose exactly
+    np.testing.assert_allclose(np.asarray(res.pd_targets(mjx_pd_act(res, s), s.info))[body],
+                               np.asarray(ref["dof"])[res._act_dof][body], atol=1e-5)
+    # the absolute mode ignores the reference: a = 0 is the middle of every hinge's range
+    np.testing.assert_allclose(np.asarray(env.pd_targets(jp.zeros(63), s.info))[body],
+                               np.asarray(env._act_offset)[body])
+    with pytest.raises(ValueError, match="residual actions need the step's info"):
+        res.pd_targets(jp.zeros(63))
+    with pytest.raises(ValueError, match="action mode 'relative'"):
+        ActionConfig(mode="relative")

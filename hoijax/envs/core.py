@@ -174,7 +174,8 @@ class HumanoidEnv:
         return info
 
     # -- API -----------------------------------------------------------------------------------
-    def pd_targets(self, action: jax.Array) -> jax.Array:
+    def pd_targets(self, action: jax.Array, info: dict | None = None) -> jax.Array:
+        """Normalised action -> PD targets: offset + scale * a per hinge (tasks may use the step's info)."""
         return self._act_offset + self._act_scale * jp.clip(action, -1.0, 1.0)
 
     def reset(self, rng: jax.Array) -> State:
@@ -198,7 +199,7 @@ class HumanoidEnv:
         return data
 
     def step(self, state: State, action: jax.Array) -> State:
-        data = self.physics_step(state.data, self.pd_targets(action))
+        data = self.physics_step(state.data, self.pd_targets(action, state.info))
         bad = ~(jp.isfinite(data.qpos).all() & jp.isfinite(data.qvel).all()) | (
             jp.abs(data.qvel).max() > self.config.max_qvel)
         # NaN guard: keep the last data (zeroing whatever in it is non-finite) and end the episode

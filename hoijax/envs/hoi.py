@@ -30,7 +30,7 @@ from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
 from hoijax.envs.contacts import body_contacts
 from hoijax.envs.core import EnvConfig, State, actuator_maps, humanoid_reference_qpos_qvel
-from hoijax.envs.imitation import ClipTrackingEnv
+from hoijax.envs.imitation import ActionConfig, ClipTrackingEnv
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +41,7 @@ class HOIConfig:
     termination: TM.HOITerminationConfig = TM.HOITerminationConfig()
     min_remaining_s: float = 0.5  # RSI never starts closer than this to a clip's end
     num_points: int = 256  # object surface samples used by the interaction terms (farthest-point subset)
+    action: ActionConfig = ActionConfig()
 
 
 class HOIImitationEnv(ClipTrackingEnv):
@@ -68,6 +69,7 @@ class HOIImitationEnv(ClipTrackingEnv):
         self.object_points = jp.asarray(farthest_points(object_points, config.num_points), jp.float32)
         self._act_dof, self._qdof, self._vdof = actuator_maps(m)  # actuator -> 153-vector index, qpos, qvel
         self._rootid = np.asarray(m.body_rootid)
+        self._init_reference_targets(config.action)
         self._obj_id = m.body(OBJECT_BODY).id
         jnt = m.body(OBJECT_BODY).jntadr[0]
         self._obj_qpos, self._obj_qvel = int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt])
@@ -91,6 +93,13 @@ class HOIImitationEnv(ClipTrackingEnv):
         return O.reference_frames(self.lib, info["clip"], self._time(info), np.zeros(1), self.dt)
 
     # -- pure hooks ---------------------------------------------------------------------------------------
+    def pd_targets(self, action: jax.Array, info: dict | None = None) -> jax.Array:
+        """153 normalised targets (body and fingers) -> PD targets, absolute or residual (ActionConfig)."""
+        if self.cfg.action.mode == "residual":
+            ref, delta = self._residual_targets(action, info, self.cfg.action)
+            return ref + delta
+        return super().pd_targets(action, info)
+
     def observation(self, data, info) -> jax.Array:
         steps = np.asarray(self.cfg.obs.future_steps)
         ref = O.reference_frames(self.lib, info["clip"], self._time(info), steps, self.dt)

@@ -27,6 +27,29 @@ from hoijax.envs import terminations as TM
 from hoijax.envs.contacts import body_contacts
 from hoijax.envs.core import EnvConfig, HumanoidEnv, State, actuator_maps, humanoid_reference_qpos_qvel
 
+ACTION_MODES = ("absolute", "residual")
+
+
+@dataclasses.dataclass(frozen=True)
+class ActionConfig:
+    """How a normalised action a in [-1, 1] becomes PD targets.
+
+    "absolute" (PHC, InterMimic): offset + scale * a per hinge, the middle and half-width of its range.
+    "residual": the reference's next pose, plus (kd/kp) times its joint velocity when `lead` (joint damping
+    alone makes a PD joint lag a target moving at v by v kd/kp: 0.1 s for every joint here), plus
+    residual_scale * a (rad). A fresh policy then starts by tracking the reference instead of pulling every
+    hinge to the middle of its range: on the DeepMimic clips (MuJoCo C, 2026-12-15) that ends an episode
+    after 2 control steps, PD tracking of the reference after 0.07-0.47 s and the led targets after 0.17-0.6 s.
+    """
+
+    mode: str = "absolute"
+    residual_scale: float = 1.0  # rad per unit action
+    lead: bool = True
+
+    def __post_init__(self):
+        if self.mode not in ACTION_MODES:
+            raise ValueError(f"action mode {self.mode!r}; expected one of {ACTION_MODES}")
+
 
 @dataclasses.dataclass(frozen=True)
 class ImitationConfig:
@@ -35,6 +58,7 @@ class ImitationConfig:
     reward: R.FullBodyRewardConfig = R.FullBodyRewardConfig()
     termination: TM.FullBodyTerminationConfig = TM.FullBodyTerminationConfig()
     min_remaining_s: float = 0.5  # RSI never starts closer than this to a clip's end
+    action: ActionConfig = ActionConfig()
 
 
 class ClipTrackingEnv(HumanoidEnv, abc.ABC):
@@ -60,6 +84,22 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
         k_start, k_next = jax.random.split(rng)
         clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
         return self.reset_at(clip, t0, k_next)
+
+    def _init_reference_targets(self, action: ActionConfig) -> None:
+        """Per-actuator lead kd/kp (joint damping over the position gain) for `reference_targets`."""
+        m = self.mj_model
+        lead = m.dof_damping[self._vdof] / m.actuator_gainprm[:, 0] if action.lead else np.zeros(m.nu)
+        self._lead = jp.asarray(lead, jp.float32)
+
+    def reference_targets(self, info) -> jax.Array:
+        """(nu,) PD targets of the reference's next pose, led by kd/kp times its joint velocity (ActionConfig)."""
+        ref = reference_at(self.lib, info["clip"], self._time(info) + self.dt)
+        return ref["dof"][self._act_dof] + self._lead * ref["dof_vel"][self._act_dof]
+
+    def _residual_targets(self, action, info, action_cfg: ActionConfig) -> jax.Array:
+        if info is None:
+            raise ValueError("residual actions need the step's info (the reference clock)")
+        return self.reference_targets(info), action_cfg.residual_scale * jp.clip(action, -1.0, 1.0)
 
     @abc.abstractmethod
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
@@ -87,6 +127,7 @@ class ImitationEnv(ClipTrackingEnv):
             ctrl0[a] = finger_target.get(d, 0.0)
         self._ctrl_base = jp.asarray(ctrl0)
         self._rootid = np.asarray(m.body_rootid)
+        self._init_reference_targets(config.action)
 
     # -- sizes ----------------------------------------------------------------------------------
     @property
@@ -94,8 +135,11 @@ class ImitationEnv(ClipTrackingEnv):
         return len(self._body_act)
 
     # -- actions ---------------------------------------------------------------------------------
-    def pd_targets(self, action: jax.Array) -> jax.Array:
+    def pd_targets(self, action: jax.Array, info: dict | None = None) -> jax.Array:
         """63 normalised body targets -> all actuators' PD targets (fingers at the relaxed pose)."""
+        if self.cfg.action.mode == "residual":
+            ref, delta = self._residual_targets(action, info, self.cfg.action)
+            return self._ctrl_base.at[self._body_act].set(ref[self._body_act] + delta)
         off, scale = self._act_offset[self._body_act], self._act_scale[self._body_act]
         return self._ctrl_base.at[self._body_act].set(off + scale * jp.clip(action, -1.0, 1.0))
 

@@ -166,7 +166,7 @@ def policy_controller(env, pcfg, policy, norm):
     def act_fn(lib, view, info):
         obs = env.bind(lib).observation(view, info)
         a, _ = apply_policy(policy, norm, obs, True, jax.random.PRNGKey(0), pcfg)
-        return env.pd_targets(a)
+        return env.bind(lib).pd_targets(a, info)
 
     def controller(m, clip):
         lib = build_library([clip], fitted_skeleton().offsets)
@@ -249,7 +249,10 @@ def mjx_pd_act(env, s):
     from hoijax.data.library import reference_at
 
     ref = reference_at(env.lib, s.info["clip"], s.info["t0"] + (s.info["step"] + 1) / env.lib.fps)
-    a = (ref["dof"][env._act_dof] - env._act_offset) / env._act_scale
+    if env.cfg.action.mode == "residual":
+        a = (ref["dof"][env._act_dof] - env.reference_targets(s.info)) / env.cfg.action.residual_scale
+    else:
+        a = (ref["dof"][env._act_dof] - env._act_offset) / env._act_scale
     return a[env._body_act] if env.action_size != a.shape[0] else a
 
 

@@ -108,7 +108,8 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                 "train_wall_s": round(float(wall), 1),
                 "clips": meta.get("clips", []), "run_config": meta.get("config", {}),
                 "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card,
-                "stored_dtype": str(np.dtype(store_dtype))}
+                "stored_dtype": str(np.dtype(store_dtype)),
+                "action": meta.get("config", {}).get("action", "absolute")}
     write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
     return out_dir
 

@@ -71,19 +71,21 @@ def clips_from_corpus(path: Path, sources=DYNAMIC_SOURCES, split: str | None = "
 @dataclasses.dataclass(frozen=True)
 class ExpertRunConfig:
     hands: str = "rigid"  # "rigid" (training) or "articulated" (the 153-DoF env)
+    action: str = "absolute"  # envs.imitation.ActionConfig.mode: "absolute" (PHC, InterMimic) or "residual"
     ppo: PPOConfig = PPOConfig()
     hidden: tuple[int, ...] = (1024, 1024, 512)
     ckpt_every: int = 20  # PPO updates
 
 
-def make_env(lib: MotionLibrary, hands: str = "rigid"):
+def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute"):
     from hoijax.assets.humanoid import HumanoidConfig
     from hoijax.assets.scene import SceneConfig
     from hoijax.envs.core import EnvConfig
-    from hoijax.envs.imitation import ImitationConfig, ImitationEnv
+    from hoijax.envs.imitation import ActionConfig, ImitationConfig, ImitationEnv
 
     scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=hands))
-    return ImitationEnv(lib, ImitationConfig(env=EnvConfig(object_name=None, scene=scene)))
+    return ImitationEnv(lib, ImitationConfig(env=EnvConfig(object_name=None, scene=scene),
+                                             action=ActionConfig(mode=action)))
 
 
 def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "train",
@@ -113,11 +115,13 @@ def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "t
     return clips
 
 
-def make_hoi_env(lib: MotionLibrary, object_name: str):
+def make_hoi_env(lib: MotionLibrary, object_name: str, action: str = "absolute"):
     from hoijax.envs.core import EnvConfig
     from hoijax.envs.hoi import HOIConfig, HOIImitationEnv
+    from hoijax.envs.imitation import ActionConfig
 
-    return HOIImitationEnv(lib, HOIConfig(env=EnvConfig(object_name=object_name)))
+    cfg = HOIConfig(env=EnvConfig(object_name=object_name), action=ActionConfig(mode=action))
+    return HOIImitationEnv(lib, cfg)
 
 
 def _weights(s: PPOState) -> dict:
@@ -145,7 +149,7 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
 
     t_build = time.perf_counter()
     clips = clips_from_corpus(corpus)
-    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands)
+    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
                         t_build)
 
@@ -163,7 +167,7 @@ def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig 
     clips = [c for c in load_clip_pack(pack) if c.object_name == object_name]
     if not clips:
         raise ValueError(f"pack {pack} holds no clips of object {object_name!r}")
-    env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name)
+    env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name, cfg.action)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, f"hoi_{object_name}", updates, minutes, seed,
                         log, mesh, t_build)
 
