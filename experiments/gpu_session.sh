@@ -48,14 +48,14 @@ launch() {  # name, then the command
 
 snapshot() {  # RUN -> $R/snap/RUN: a consistent copy of its newest weights.* (retried while one is written)
   local src=$R/$1 dst=$R/snap/$1
-  for i in $(seq 1 30); do
+  for i in $(seq 1 "${SNAP_TRIES:-30}"); do
     rm -rf "$dst"; mkdir -p "$dst"
     [ -e "$src/weights.index.json" ] || { echo "$1: no checkpoint yet"; rm -rf "$dst"; return 1; }
     cp -p "$src"/weights.* "$dst"/ && cp -p "$src"/config.json "$src"/log.jsonl "$dst"/ 2>/dev/null
     [ -z "$(find "$dst" -name 'weights.*.msgpack' -newer "$dst/weights.index.json")" ] && return 0
     sleep 4
   done
-  echo "$1: no consistent checkpoint after 30 tries"; return 1
+  rm -rf "$dst"; echo "$1: no consistent checkpoint after ${SNAP_TRIES:-30} tries"; return 1
 }
 
 pack() {  # RUN...: newest weights of each into $OUT/weights.tar.*, logs into $OUT/logs.tgz

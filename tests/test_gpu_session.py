@@ -1,0 +1,60 @@
+"""experiments/gpu_session.sh packs a run's newest consistent checkpoint into $OUT (no GPU needed)."""
+
+import os
+import subprocess
+import tarfile
+import time
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "gpu_session.sh"
+
+
+def _run_dir(root: Path) -> Path:
+    run = root / "runs" / "expert_full"
+    run.mkdir(parents=True)
+    (run / "weights.0.msgpack").write_bytes(os.urandom(40_000))
+    (run / "config.json").write_text("{}")
+    (run / "log.jsonl").write_text('{"update": 1}\n')
+    (run / "ppo.0.msgpack").write_bytes(b"optimizer state: not packed")
+    time.sleep(0.05)
+    (run / "weights.index.json").write_text('{"shards": 1}')  # written last, as checkpoint.save does
+    return run
+
+
+def _pack(root: Path, **env) -> subprocess.CompletedProcess:
+    out = root / "out"
+    out.mkdir(exist_ok=True)
+    return subprocess.run(["bash", str(SCRIPT), "wait", "0"], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "HOIJAX_RUNS": str(root / "runs"), "OUT": str(out),
+                               "RUNS": "expert_full", **env})
+
+
+def _unpacked(root: Path) -> dict[str, bytes]:
+    pieces = sorted((root / "out").glob("weights.tar.*"))
+    if not pieces:
+        return {}
+    whole = root / "whole.tar"
+    whole.write_bytes(b"".join(p.read_bytes() for p in pieces))
+    with tarfile.open(whole) as t:
+        return {m.name: t.extractfile(m).read() for m in t.getmembers() if m.isfile()}
+
+
+def test_pack_returns_the_weights_checkpoint(tmp_path):
+    run = _run_dir(tmp_path)
+    r = _pack(tmp_path)
+    assert r.returncode == 0, r.stderr
+    got = _unpacked(tmp_path)
+    assert got["expert_full/weights.0.msgpack"] == (run / "weights.0.msgpack").read_bytes()
+    assert {"expert_full/weights.index.json", "expert_full/config.json", "expert_full/log.jsonl"} <= set(got)
+    assert "expert_full/ppo.0.msgpack" not in got  # the optimizer state stays on the device
+    assert (tmp_path / "out" / "logs.tgz").exists()
+
+
+def test_pack_skips_a_checkpoint_being_written(tmp_path):
+    """A shard newer than its index belongs to a checkpoint still being written: nothing is packed."""
+    run = _run_dir(tmp_path)
+    time.sleep(1.1)  # mtimes are compared at 1 s resolution or better
+    (run / "weights.0.msgpack").write_bytes(b"half of a new shard")
+    r = _pack(tmp_path, SNAP_TRIES="1")
+    assert r.returncode == 0, r.stderr
+    assert "no consistent checkpoint" in r.stdout and _unpacked(tmp_path) == {}
