@@ -45,6 +45,24 @@ def baseline_body_metrics(folder: Path, n_onset: int) -> list[dict]:
     return rows
 
 
+STYLE_CLIPS = {"run": "run", "jump": "jump", "highkick": "kick", "dance": "dance"}  # corpus name substrings
+
+
+def mocap_signature(clips: list, style: str) -> dict:
+    """The style signature of the corpus's own mocap of a style (whole clips, no object; `clips` from
+    train.expert.clips_from_corpus): what the style's plans should look like after the onset."""
+    import jax.numpy as jp
+
+    from hoijax.body.skeleton import fitted_skeleton
+    from hoijax.data.clip import kinematics
+    from hoijax.eval.plan_metrics import style_signature
+    offsets = fitted_skeleton().offsets
+    clips = [c for c in clips if STYLE_CLIPS[style] in c.name.lower()]
+    sigs = [{k: float(v) for k, v in style_signature(jp.asarray(kinematics(c, offsets).body_pos, jp.float32),
+                                                       c.fps).items()} for c in clips]
+    return {"clips": len(clips), **{c: float(np.mean([g[c] for g in sigs])) for c in SIG_COLS}}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", type=Path, default=None)
@@ -53,11 +71,19 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs/plan_table"))
     p.add_argument("--styles", nargs="+", default=STYLES)
     p.add_argument("--categories", nargs="+", default=CATEGORIES)
+    p.add_argument("--corpus", type=Path, default=None,
+                   help="planner corpus pack: adds each style's mocap signature as a reference row")
     a = p.parse_args(argv)
     from hoijax.atomic import write_bytes
     from hoijax.planning.runner import DEFAULT_CHECKPOINT, PlanRequest, run_plans
 
     ckpt = a.checkpoint or DEFAULT_CHECKPOINT
+    if a.corpus is not None:
+        from hoijax.train.expert import clips_from_corpus
+
+        mocap = clips_from_corpus(a.corpus)
+    else:
+        mocap = None
     table = []
     a.out.mkdir(parents=True, exist_ok=True)
 
@@ -80,6 +106,9 @@ def main(argv=None) -> int:
         rows = baseline_body_metrics(out, onset)
         table.append({"style": style, "category": "MDM baseline", "prior": "none",
                       **{c: float(np.mean([r[c] for r in rows])) for c in BODY_COLS + SIG_COLS}})
+        if mocap is not None:
+            ref = mocap_signature(mocap, style)
+            table.append({"style": style, "category": f"mocap ({ref.pop('clips')} clips)", "prior": "-", **ref})
         save()
     cols = HOI_COLS + BODY_COLS + SIG_COLS
     print("| style | category | prior | " + " | ".join(cols) + " |")
