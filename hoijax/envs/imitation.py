@@ -96,7 +96,8 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
         ref = reference_at(self.lib, info["clip"], self._time(info) + self.dt)
         return ref["dof"][self._act_dof] + self._lead * ref["dof_vel"][self._act_dof]
 
-    def _residual_targets(self, action, info, action_cfg: ActionConfig) -> jax.Array:
+    def _residual_targets(self, action, info, action_cfg: ActionConfig) -> tuple[jax.Array, jax.Array]:
+        """(reference_targets (nu,), residual_scale * clipped action) of the residual mode."""
         if info is None:
             raise ValueError("residual actions need the step's info (the reference clock)")
         return self.reference_targets(info), action_cfg.residual_scale * jp.clip(action, -1.0, 1.0)
