@@ -66,6 +66,19 @@ def test_hoi_env_on_a_real_clip(data_root):
     done, _, why = TM.hoi_termination(far, ref, env.object_points, s1.info["contact_miss"], env.cfg.termination)
     assert bool(done) and bool(why["object_error"])
 
+    # residual actions (ActionConfig): all 153 targets, fingers too, are the led reference plus 1 rad x a
+    import dataclasses
+
+    from hoijax.envs.imitation import ActionConfig
+
+    res = HOIImitationEnv(lib, dataclasses.replace(env.cfg, action=ActionConfig(mode="residual")),
+                          env.object_points, env.mj_model)
+    lead = nxt["dof"][env._act_dof] + 0.1 * nxt["dof_vel"][env._act_dof]
+    a = jp.linspace(-0.5, 0.5, 153)
+    np.testing.assert_allclose(np.asarray(res.pd_targets(a, s.info)), np.asarray(lead + a), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(env.pd_targets(a, s.info)),  # absolute: the reference is ignored
+                               np.asarray(env._act_offset + env._act_scale * a), atol=1e-6)
+
     with pytest.raises(ValueError, match="hands='rigid'"):
         from hoijax.assets.humanoid import HumanoidConfig
         from hoijax.assets.scene import SceneConfig
