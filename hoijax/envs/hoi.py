@@ -96,7 +96,7 @@ class HOIImitationEnv(ClipTrackingEnv):
     def pd_targets(self, action: jax.Array, info: dict | None = None) -> jax.Array:
         """153 normalised targets (body and fingers) -> PD targets, absolute or residual (ActionConfig)."""
         if self.cfg.action.mode == "residual":
-            ref, delta = self._residual_targets(action, info, self.cfg.action)
+            ref, delta = self._residual_targets(action, info)
             return ref + delta
         return super().pd_targets(action, info)
 

@@ -96,11 +96,11 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
         ref = reference_at(self.lib, info["clip"], self._time(info) + self.dt)
         return ref["dof"][self._act_dof] + self._lead * ref["dof_vel"][self._act_dof]
 
-    def _residual_targets(self, action, info, action_cfg: ActionConfig) -> tuple[jax.Array, jax.Array]:
+    def _residual_targets(self, action, info) -> tuple[jax.Array, jax.Array]:
         """(reference_targets (nu,), residual_scale * clipped action) of the residual mode."""
         if info is None:
             raise ValueError("residual actions need the step's info (the reference clock)")
-        return self.reference_targets(info), action_cfg.residual_scale * jp.clip(action, -1.0, 1.0)
+        return self.reference_targets(info), self.cfg.action.residual_scale * jp.clip(action, -1.0, 1.0)
 
     @abc.abstractmethod
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
@@ -139,7 +139,7 @@ class ImitationEnv(ClipTrackingEnv):
     def pd_targets(self, action: jax.Array, info: dict | None = None) -> jax.Array:
         """63 normalised body targets -> all actuators' PD targets (fingers at the relaxed pose)."""
         if self.cfg.action.mode == "residual":
-            ref, delta = self._residual_targets(action, info, self.cfg.action)
+            ref, delta = self._residual_targets(action, info)
             return self._ctrl_base.at[self._body_act].set(ref[self._body_act] + delta)
         off, scale = self._act_offset[self._body_act], self._act_scale[self._body_act]
         return self._ctrl_base.at[self._body_act].set(off + scale * jp.clip(action, -1.0, 1.0))
