@@ -7,7 +7,7 @@ OBJ ?= largetable
 export HOIJAX_DATA ?= $(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external)
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test lint bench gpu-wheels describe fit-skeleton render data plan planner-pack
+.PHONY: setup test lint bench gpu-wheels gpu-carry describe fit-skeleton render data plan planner-pack
 # XLA:CPU's multi-threaded Eigen pool deadlocks on vmapped MJX steps on 2-core machines (jax 0.10.2)
 export XLA_FLAGS ?= --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1
 CLIP ?= deepmimic_jump
@@ -67,3 +67,13 @@ gpu-wheels:
 	  --platform manylinux_2_34_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
 	  -d .whl $(GPU_WHEELS)
 	$(PY) experiments/slim_wheels.py .whl
+
+# Everything a GPU call carries (all git-ignored; a fresh clone rebuilds it, ~25 min on 2 cores): wheels, the
+# planner's corpus pack and prior, the HOI experts' clip packs, two object folders and their convex hulls.
+gpu-carry: gpu-wheels planner-pack
+	mkdir -p .devcarry/data/objects .devcarry/expert
+	cp -r $(HOIJAX_DATA)/objects/largetable $(HOIJAX_DATA)/objects/smallbox .devcarry/data/objects/
+	$(BIN)/python -c "from hoijax.assets.objects import load_object as f; f('largetable'); f('smallbox')"
+	$(BIN)/python experiments/bench_plan.py --save-prior .devcarry/planner/prior_largetable_carry.npz
+	$(BIN)/python experiments/train_expert.py pack-hoi --object largetable --out .devcarry/expert/hoi_largetable.npz
+	$(BIN)/python experiments/train_expert.py pack-hoi --object smallbox --out .devcarry/expert/hoi_smallbox.npz
