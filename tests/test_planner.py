@@ -1,5 +1,6 @@
 """The planner end to end on a tiny model: corpus -> training (resumable) -> export -> plan (eq. 1-3)."""
 
+import dataclasses
 import shutil
 
 import jax
@@ -64,6 +65,47 @@ def test_window_sampler_speed_and_mask(corpus_path):
             else z["feats"][120:]
     np.testing.assert_allclose(raw[0, :60, rep.ROOT_VEL], 2.0 * src[0:120:2, rep.ROOT_VEL], atol=1e-4)
     np.testing.assert_allclose(raw[0, :60, rep.JOINT_ROT], src[0:120:2, rep.JOINT_ROT], atol=1e-4)
+
+
+def test_constrained_window_is_eq1_with_a_crossfade():
+    from hoijax.planning.inpaint import J_INT_FEATURES
+    T, n, blend = 20, 5, 4
+    x = jp.full((T, rep.NFEATS), 2.0)
+    prefix = jp.arange(T, dtype=jp.float32)[:, None] * jp.ones((1, rep.NFEATS))
+    out = np.asarray(TR.constrained_window(x, prefix, n, blend))
+    other = np.setdiff1d(np.arange(rep.NFEATS), np.r_[J_INT_FEATURES, np.arange(rep.NFEATS)[rep.FOOT_CONTACT]])
+    np.testing.assert_array_equal(out[:n], np.asarray(prefix)[:n])  # before the onset: the prefix, every column
+    np.testing.assert_array_equal(out[n:, J_INT_FEATURES], 5.0)  # J_int held at prefix[n_onset]
+    np.testing.assert_allclose(out[n, other], 0.8 * n + 0.2 * 2.0)  # alpha = 1/5 at the onset
+    np.testing.assert_allclose(out[n + 2, other], 0.4 * (n + 2) + 0.6 * 2.0)
+    np.testing.assert_array_equal(out[n + blend:, other], 2.0)  # the window's own motion after the blend
+    feet = out[:, rep.FOOT_CONTACT][:, 0]
+    np.testing.assert_array_equal(feet[n:n + 4], [5.0, 6.0, 2.0, 2.0])  # contacts switch at alpha 0.5
+
+
+def test_constrained_training_windows(corpus_path):
+    from hoijax.planning.inpaint import J_INT_FEATURES
+    corpus, norm, _ = TR.load_corpus(corpus_path, fake_embed)
+    n = {k: jp.asarray(v) for k, v in norm.items()}
+    x0, mask, _ = TR.sample_windows(corpus, n, jax.random.PRNGKey(0), 8, 100, (1.0, 1.0))
+    key = jax.random.PRNGKey(1)
+    off = TR.constrain_windows(corpus, n, key, x0, mask, dataclasses.replace(TINY, constraint_prob=0.0))
+    np.testing.assert_array_equal(np.asarray(off), np.asarray(x0))
+    on = np.asarray(TR.constrain_windows(corpus, n, key, x0, mask, TINY))
+    cfg1 = dataclasses.replace(TINY, constraint_prob=1.0, constraint_onset=(0.2, 0.2))
+    all_on = np.asarray(TR.constrain_windows(corpus, n, key, x0, mask, cfg1))
+    assert 0 < np.mean(np.any(on != np.asarray(x0), axis=(1, 2))) < 1  # about half the windows (p = 0.5)
+    # every window: J_int constant from the onset (frame 20) on, inside the mask; the padding stays zero
+    m = np.asarray(mask)
+    for b in range(8):
+        valid = np.flatnonzero(m[b])
+        held = all_on[b][valid[valid >= 20]][:, J_INT_FEATURES]
+        np.testing.assert_allclose(held, np.broadcast_to(held[:1], held.shape), atol=1e-6)
+        np.testing.assert_array_equal(all_on[b][~m[b]], 0.0)
+    # a config written before constrained training existed reads back as unconstrained
+    d = TR.config_dict(TINY)
+    del d["constraint_prob"], d["constraint_onset"], d["constraint_blend"]
+    assert TR.config_from_dict(d).constraint_prob == 0.0
 
 
 def test_a_stop_file_ends_training_at_the_next_step_with_a_checkpoint(tmp_path, corpus_path):

@@ -31,10 +31,13 @@ from hoijax.atomic import write_bytes
 from hoijax.planning import diffusion as D
 from hoijax.planning import representation as rep
 from hoijax.planning.denoiser import Denoiser, DenoiserConfig, init_params
+from hoijax.planning.inpaint import J_INT_FEATURES, inpaint
 from hoijax.train import checkpoint
 
 # Sources weighted per clip; the dynamic styles matter most to this planner, OMOMO's long slow clips least.
 SOURCE_WEIGHT = {"deepmimic": 3.0, "bandai": 1.0, "bandai2": 1.0, "cmu": 2.0, "omomo": 0.5, "procedural": 2.0}
+# Sources whose clips serve as the interaction prefix of constrained windows (constrain_windows).
+PREFIX_SOURCES = ("omomo", "procedural")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +55,12 @@ class PlannerConfig:
     ema_decay: float = 0.999
     speed_range: tuple[float, float] = (0.8, 1.25)
     fps: float = 30.0
+    # Training under the sampling constraint (constrain_windows): this fraction of windows gets an HOI
+    # prefix and held interaction joints, onset drawn as a fraction of the window, body crossfaded over
+    # `constraint_blend` frames. 0 trains on plain windows (the runs before 2026-12-16).
+    constraint_prob: float = 0.5
+    constraint_onset: tuple[float, float] = (0.1, 0.5)
+    constraint_blend: int = 8
 
 
 @struct.dataclass
@@ -61,6 +70,7 @@ class Corpus:
     clip_len: jax.Array  # (C,)
     text_emb: jax.Array  # (C, text_dim) the clip's sentence embedding
     weight: jax.Array  # (C,) sampling probability
+    prefix_weight: jax.Array  # (C,) sampling probability as an interaction prefix (PREFIX_SOURCES)
 
 
 @struct.dataclass
@@ -91,18 +101,22 @@ def load_corpus(path: Path, text_embed) -> tuple[Corpus, dict[str, np.ndarray], 
     else:
         emb = np.asarray(text_embed(list(map(str, d["texts"]))), np.float32)
     w = np.array([SOURCE_WEIGHT.get(str(s), 1.0) for s in d["source"]]) * np.sqrt(d["clip_len"])
+    pw = np.isin(d["source"].astype(str), PREFIX_SOURCES).astype(np.float64)
+    pw = pw if pw.any() else np.ones_like(pw)  # no HOI clip: any clip's arms can be the held pose
     corpus = Corpus(jp.asarray((d["feats"] - norm["mean"]) / norm["std"]), jp.asarray(d["clip_start"]),
-                    jp.asarray(d["clip_len"]), jp.asarray(emb[d["text_id"]]), jp.asarray(w / w.sum(), jp.float32))
+                    jp.asarray(d["clip_len"]), jp.asarray(emb[d["text_id"]]), jp.asarray(w / w.sum(), jp.float32),
+                    jp.asarray(pw / pw.sum(), jp.float32))
     summary = {"clips": int(len(d["clip_len"])), "frames": int(d["clip_len"].sum()),
                "minutes": round(float(d["clip_len"].sum()) / 30.0 / 60.0, 1), "texts": int(len(d["texts"])),
                "sources": {str(s): int((d["source"] == s).sum()) for s in np.unique(d["source"])}}
     return corpus, norm, summary
 
 
-def sample_windows(corpus: Corpus, norm: dict, key, batch: int, window: int, speed_range):
-    """B windows (B, window, NFEATS), masks (B, window), text embeddings (B, text_dim)."""
-    k_c, k_s, k_v = jax.random.split(key, 3)
-    clip = jax.random.choice(k_c, corpus.weight.shape[0], (batch,), p=corpus.weight)
+def _crop(corpus: Corpus, norm: dict, key, clip, window: int, speed_range):
+    """Windows of the given clips: features (B, window, NFEATS), the clip's last frame repeated past its
+    end, and the mask of frames inside the clip (B, window)."""
+    batch = clip.shape[0]
+    k_s, k_v = jax.random.split(key)
     speed = jax.random.uniform(k_v, (batch,), minval=speed_range[0], maxval=speed_range[1])
     length = corpus.clip_len[clip]
     span = jp.maximum((length - 1) - speed * (window - 1), 0.0)
@@ -122,8 +136,42 @@ def sample_windows(corpus: Corpus, norm: dict, key, batch: int, window: int, spe
     near = jp.where(w[..., 0] < 0.5, i0, i1)
     contact_cols = np.r_[rep.FOOT_CONTACT]
     f = f.at[..., contact_cols].set(corpus.feats[base + near][..., contact_cols])
-    f = jp.where(mask[..., None], f, 0.0)
-    return f, mask, corpus.text_emb[clip]
+    return f, mask
+
+
+def sample_windows(corpus: Corpus, norm: dict, key, batch: int, window: int, speed_range):
+    """B windows (B, window, NFEATS), masks (B, window), text embeddings (B, text_dim)."""
+    k_c, k_w = jax.random.split(key)
+    clip = jax.random.choice(k_c, corpus.weight.shape[0], (batch,), p=corpus.weight)
+    f, mask = _crop(corpus, norm, k_w, clip, window, speed_range)
+    return jp.where(mask[..., None], f, 0.0), mask, corpus.text_emb[clip]
+
+
+def constrained_window(x, prefix, n_onset, blend: int):
+    """One window under eq. (1) with `prefix` (T, F) as the HOI prior: its frames before n_onset, the
+    interaction joints held at prefix[n_onset] from then on, the rest crossfading from the prefix into the
+    window's own motion x (T, F) over `blend` frames (foot contacts switch at the middle)."""
+    n = jp.arange(x.shape[0])[:, None]
+    alpha = jp.clip((n - n_onset + 1) / (blend + 1), 0.0, 1.0)
+    out = (1 - alpha) * prefix + alpha * x
+    out = out.at[:, rep.FOOT_CONTACT].set(jp.where(alpha < 0.5, prefix, x)[:, rep.FOOT_CONTACT])
+    return inpaint(out, prefix, n_onset, J_INT_FEATURES)  # before n_onset: the prefix; J_int held after
+
+
+def constrain_windows(corpus: Corpus, norm: dict, key, x0, mask, cfg: PlannerConfig):
+    """Training under the sampling constraint: `cfg.constraint_prob` of the windows become
+    constrained_window's of themselves and an HOI-source prefix, so the model learns to follow the text
+    after an onset with the arms held, the situation prior blending (Sec. 3.1) samples in. The text stays
+    the window's own; the mask is unchanged (the prefix fills no padding)."""
+    batch, window = x0.shape[:2]
+    k_use, k_c, k_w, k_n = jax.random.split(key, 4)
+    use = jax.random.uniform(k_use, (batch,)) < cfg.constraint_prob
+    clip = jax.random.choice(k_c, corpus.prefix_weight.shape[0], (batch,), p=corpus.prefix_weight)
+    prefix, _ = _crop(corpus, norm, k_w, clip, window, cfg.speed_range)
+    lo, hi = cfg.constraint_onset
+    n_onset = jp.floor(jax.random.uniform(k_n, (batch,), minval=lo, maxval=hi) * window).astype(jp.int32)
+    out = jax.vmap(constrained_window, (0, 0, 0, None))(x0, prefix, n_onset, cfg.constraint_blend)
+    return jp.where(use[:, None, None] & mask[..., None], out, x0)
 
 
 def make_optimizer(cfg: PlannerConfig) -> optax.GradientTransformation:
@@ -162,8 +210,10 @@ def _update_fn(cfg: PlannerConfig):
 
     @jax.jit
     def update(state: TrainState, corpus: Corpus, norm: dict):
-        key, k_batch, k_loss = jax.random.split(state.key, 3)
+        key, k_batch, k_con, k_loss = jax.random.split(state.key, 4)
         x0, mask, text = sample_windows(corpus, norm, k_batch, cfg.batch_size, cfg.window, cfg.speed_range)
+        if cfg.constraint_prob > 0:
+            x0 = constrain_windows(corpus, norm, k_con, x0, mask, cfg)
         (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, x0, mask, text, k_loss)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
@@ -221,6 +271,9 @@ def config_from_dict(d: dict) -> PlannerConfig:
     d["denoiser"] = DenoiserConfig(**d["denoiser"])
     d["diffusion"] = D.DiffusionConfig(**d["diffusion"])
     d["speed_range"] = tuple(d["speed_range"])
+    if "constraint_prob" not in d:  # written before constrained training existed: it trained without it
+        d["constraint_prob"] = 0.0
+    d["constraint_onset"] = tuple(d.get("constraint_onset", PlannerConfig.constraint_onset))
     return PlannerConfig(**d)
 
 
