@@ -63,6 +63,10 @@ def main(argv=None) -> int:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--size", choices=["default", "small"], default="default",
                    help="small: latent 128, 3 layers, ff 512 (a CPU-trainable planner)")
+    t.add_argument("--constraint-prob", type=float, default=None,
+                   help="fraction of windows trained under the sampling constraint (PlannerConfig.constraint_prob)")
+    t.add_argument("--init-from", type=Path, default=None,
+                   help="start a new run from a shipped planner checkpoint (its size, weights and normaliser)")
     e = sub.add_parser("export")
     e.add_argument("--run-dir", type=Path, required=True)
     e.add_argument("--out", type=Path, required=True)
@@ -82,10 +86,14 @@ def main(argv=None) -> int:
                                                                         ff_size=512), batch_size=32)
         if args.batch:
             cfg = dataclasses.replace(cfg, batch_size=args.batch)
+        if args.constraint_prob is not None:
+            cfg = dataclasses.replace(cfg, constraint_prob=args.constraint_prob)
         if (args.run_dir / "config.json").exists():  # a resumed run keeps its own config
             import json
 
             cfg = TR.config_from_dict(json.loads((args.run_dir / "config.json").read_text()))
+        elif args.init_from:
+            cfg = TR.start_from_checkpoint(args.run_dir, args.init_from, args.seed, args.constraint_prob)
         TR.train(args.run_dir, args.corpus, None, cfg, steps=args.steps, minutes=args.minutes, seed=args.seed,
                  ckpt_every=args.ckpt_every, log=lambda m: print(m, flush=True))
         return 0

@@ -277,6 +277,21 @@ def config_from_dict(d: dict) -> PlannerConfig:
     return PlannerConfig(**d)
 
 
+def start_from_checkpoint(run_dir: Path, ckpt_dir: Path, seed: int = 0,
+                          constraint_prob: float | None = None) -> PlannerConfig:
+    """A new run in run_dir that starts from a shipped planner (fine-tuning): its config (with
+    `constraint_prob` if given), EMA weights as params and EMA, normaliser and step count; a fresh optimizer
+    (so the learning-rate warm-up runs again). Returns the run's config."""
+    cfg, params, norm = load_planner(ckpt_dir)
+    if constraint_prob is not None:
+        cfg = dataclasses.replace(cfg, constraint_prob=constraint_prob)
+    manifest = json.loads((Path(ckpt_dir) / "manifest.json").read_text())
+    state = init_state(cfg, jax.random.PRNGKey(seed)).replace(
+        params=params, ema=params, step=jp.asarray(int(manifest.get("steps", 0)), jp.int32))
+    save_state(Path(run_dir), state, norm, cfg, {**manifest.get("data", {}), "init_from": str(ckpt_dir)})
+    return cfg
+
+
 def train(run_dir: Path, corpus_path: Path, text_embed, cfg: PlannerConfig = PlannerConfig(), steps: int = 1000,
           minutes: float | None = None, seed: int = 0, log_every: int = 50, ckpt_every: int = 1000, log=print):
     """Train until `steps` total steps (or `minutes` of wall time); resumes from run_dir when it has a state."""
