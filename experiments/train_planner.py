@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     t.add_argument("--size", choices=["default", "small"], default="default",
                    help="small: latent 128, 3 layers, ff 512 (a CPU-trainable planner)")
     t.add_argument("--constraint-prob", type=float, default=None,
-                   help="fraction of windows trained under the sampling constraint (PlannerConfig.constraint_prob)")
+                   help="share of windows trained under the sampling constraint (PlannerConfig.constraint_prob)")
     t.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from a shipped planner checkpoint (its size, weights and normaliser)")
     e = sub.add_parser("export")

@@ -163,6 +163,14 @@ def test_training_resumes_exactly_and_exports(tmp_path, corpus_path):
         np.testing.assert_array_equal(a, b)
     for a, b in zip(jax.tree.leaves(s_c.opt_state), jax.tree.leaves(fresh.opt_state), strict=True):
         np.testing.assert_array_equal(a, b)
+    # fine-tuning from the shipped checkpoint: its weights (params and EMA), step and normaliser
+    cfg_ft = TR.start_from_checkpoint(tmp_path / "ft", out, constraint_prob=0.25)
+    assert cfg_ft.constraint_prob == 0.25 and cfg_ft.denoiser == TINY.denoiser
+    s_ft, norm_ft = TR.restore_state(tmp_path / "ft", TR.init_state(cfg_ft, jax.random.PRNGKey(3)))
+    assert int(s_ft.step) == 4
+    for a, b in zip(jax.tree.leaves((s_ft.params, s_ft.ema)), jax.tree.leaves((params, params)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(norm_ft["std"], norm["std"])
 
 
 def test_plan_obeys_inpainting_and_carries_the_object(tmp_path, corpus_path, prior_clip):
