@@ -69,6 +69,8 @@ def main(argv=None) -> int:
     p.add_argument("--n", type=int, default=8)
     p.add_argument("--respace", type=int, default=50)
     p.add_argument("--out", type=Path, default=Path("runs/plan_table"))
+    p.add_argument("--inpaint-from-t", type=int, default=1000,
+                   help="eq. (1) acts at steps with t below this (1000: every step, the paper's)")
     p.add_argument("--styles", nargs="+", default=STYLES)
     p.add_argument("--categories", nargs="+", default=CATEGORIES)
     p.add_argument("--corpus", type=Path, default=None,
@@ -93,7 +95,7 @@ def main(argv=None) -> int:
     for style in a.styles:
         for cat in a.categories:
             out = run_plans(PlanRequest(style=style, obj=cat, n=a.n, respace=a.respace, checkpoint=ckpt,
-                                        out=a.out / f"{style}_{cat}", render=cat == a.categories[0]))
+                                        inpaint_from_t=a.inpaint_from_t, out=a.out / f"{style}_{cat}", render=cat == a.categories[0]))
             m = json.loads((out / "metrics.json").read_text())
             table.append({"style": style, "category": cat, "prior": m["prior"],
                           **{c: float(np.mean([r[c] for r in m["plans"]]))

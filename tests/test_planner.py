@@ -212,3 +212,13 @@ def test_plan_obeys_inpainting_and_carries_the_object(tmp_path, corpus_path, pri
     base = make_planner(TINY, norm, skel.offsets, SamplingConfig(respace=4, inpaint=False))(
         state.ema, prior, text, jax.random.PRNGKey(1))
     assert np.abs(np.asarray(base.dof)[:n_onset] - ref[:n_onset]).max() > 1e-2 and int(base.n_onset) == -1
+    # eq. (1) only at the last step (t = 0 < 1): the prior still holds exactly, the free joints differ
+    late = jax.vmap(make_planner(TINY, norm, skel.offsets, SamplingConfig(respace=4, inpaint_from_t=1)),
+                    (None, None, None, 0))(state.ema, prior, text, keys)
+    late0 = np.asarray(late.dof)[0]
+    np.testing.assert_allclose(late0[:n_onset], ref[:n_onset], atol=1e-6)
+    np.testing.assert_allclose(late0[n_onset:][:, held],
+                               np.repeat(ref[n_onset:n_onset + 1, held], W - n_onset, 0), atol=1e-6)
+    assert np.abs((late0 - dof)[n_onset + 1:][:, free]).max() > 1e-3
+    with pytest.raises(ValueError, match="inpaint_from_t"):
+        make_planner(TINY, norm, skel.offsets, SamplingConfig(inpaint_from_t=0))

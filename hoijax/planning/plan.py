@@ -100,10 +100,15 @@ class SamplingConfig:
     guidance: float = 2.5
     inpaint_space: str = "x0"  # "x0" (MDM's editing) or "xt" (the known part re-noised to x_t, RePaint-style)
     inpaint: bool = True  # False: the MDM baseline (no prior, no object)
+    # eq. (1) acts at the steps with t < inpaint_from_t; the default (every step) is the paper's. Lower values
+    # let the text set the free joints' motion at the noisiest steps before the prior constrains the plan.
+    inpaint_from_t: int = 1000
 
 
 def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConfig = SamplingConfig()):
     """plan(params, prior, text_emb, key) -> Plan, jitted; vmap it for a batch of plans."""
+    if not 1 <= sampling.inpaint_from_t <= cfg.diffusion.num_steps:
+        raise ValueError(f"inpaint_from_t must be in [1, {cfg.diffusion.num_steps}], got {sampling.inpaint_from_t}")
     if sampling.inpaint_space not in ("x0", "xt"):
         raise ValueError(f"inpaint_space must be 'x0' or 'xt', got {sampling.inpaint_space!r}")
     model = Denoiser(cfg.denoiser)
@@ -122,13 +127,14 @@ def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConf
 
         x0_fn = D.guided(denoise, sampling.guidance)
         project = replace = None
+        active = lambda k: sched.timesteps[k] < sampling.inpaint_from_t
         if sampling.inpaint and sampling.inpaint_space == "x0":
-            project = lambda x0, x_t, k: I.inpaint_features(x0[0], ref, prior.n_onset)[None]
+            project = lambda x0, x_t, k: jp.where(active(k), I.inpaint_features(x0[0], ref, prior.n_onset)[None], x0)
         elif sampling.inpaint:
             def replace(x_prev, k):  # x_t space (RePaint): the known part of x_{k-1} is the prior noised to k-1
                 noise = jax.random.normal(jax.random.fold_in(k_n, k), ref.shape)
                 known = jp.where(k > 0, D.q_sample(sched, ref, jp.maximum(k - 1, 0), noise), ref)
-                return I.inpaint_features(x_prev[0], known, prior.n_onset)[None]
+                return jp.where(active(k), I.inpaint_features(x_prev[0], known, prior.n_onset)[None], x_prev)
         feats = D.sample(x0_fn, sched, (1, W, rep.NFEATS), k_s, project, replace_prev=replace)[0] * std + mean
         yaw0 = rep.heading(prior.root_quat[0])
         root_pos, root_quat, body_dof, foot = rep.decode(feats, 30.0, prior.root_pos[0], yaw0)

@@ -89,6 +89,7 @@ class PlanRequest:
     respace: int | None = 50
     guidance: float = 2.5
     inpaint_space: str = "x0"
+    inpaint_from_t: int = 1000  # SamplingConfig.inpaint_from_t
     baseline: bool = False  # the MDM baseline: no inpainting, no object
     out: Path | None = None
     checkpoint: Path = DEFAULT_CHECKPOINT
@@ -117,7 +118,8 @@ def run_plans(req: PlanRequest, log=print) -> Path:
     prior = prepare_prior(clip, skel.offsets, obj.surface_points, cfg.window, hands=cat.hands)
     text = style_prompt(style, None if req.baseline else category)
     emb = jp.asarray(EmbeddingCache(load_text_encoder())([text])[0])
-    sampling = SamplingConfig(req.respace, req.guidance, req.inpaint_space, inpaint=not req.baseline)
+    sampling = SamplingConfig(req.respace, req.guidance, req.inpaint_space, inpaint=not req.baseline,
+                              inpaint_from_t=req.inpaint_from_t)
     plan_fn = jax.vmap(make_planner(cfg, norm, skel.offsets, sampling), (None, None, None, 0))
     keys = jax.random.split(jax.random.PRNGKey(req.seed), req.n)
     t0 = time.perf_counter()
@@ -146,7 +148,8 @@ def run_plans(req: PlanRequest, log=print) -> Path:
             _preview(out / f"{name}.png", mclip, None if req.baseline else obj)
     summary = {"style": style, "category": category, "text": text, "prior": source, "n": req.n,
                "seed": req.seed, "respace": req.respace, "guidance": req.guidance, "baseline": req.baseline,
-               "inpaint_space": req.inpaint_space, "sample_s_incl_compile": round(sample_s, 2),
+               "inpaint_space": req.inpaint_space, "inpaint_from_t": req.inpaint_from_t,
+               "sample_s_incl_compile": round(sample_s, 2),
                "backend": jax.default_backend(), "checkpoint": str(req.checkpoint), "plans": rows}
     write_bytes(out / "metrics.json", json.dumps(summary, indent=1, default=float).encode())
     log(f"{req.n} plans ({text!r}, prior {source}) -> {out}")
