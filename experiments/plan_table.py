@@ -95,7 +95,8 @@ def main(argv=None) -> int:
     for style in a.styles:
         for cat in a.categories:
             out = run_plans(PlanRequest(style=style, obj=cat, n=a.n, respace=a.respace, checkpoint=ckpt,
-                                        inpaint_from_t=a.inpaint_from_t, out=a.out / f"{style}_{cat}", render=cat == a.categories[0]))
+                                        inpaint_from_t=a.inpaint_from_t, out=a.out / f"{style}_{cat}",
+                                        render=cat == a.categories[0]))
             m = json.loads((out / "metrics.json").read_text())
             table.append({"style": style, "category": cat, "prior": m["prior"],
                           **{c: float(np.mean([r[c] for r in m["plans"]]))

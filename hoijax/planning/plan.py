@@ -108,7 +108,8 @@ class SamplingConfig:
 def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConfig = SamplingConfig()):
     """plan(params, prior, text_emb, key) -> Plan, jitted; vmap it for a batch of plans."""
     if not 1 <= sampling.inpaint_from_t <= cfg.diffusion.num_steps:
-        raise ValueError(f"inpaint_from_t must be in [1, {cfg.diffusion.num_steps}], got {sampling.inpaint_from_t}")
+        raise ValueError(f"inpaint_from_t must be in [1, {cfg.diffusion.num_steps}], "
+                         f"got {sampling.inpaint_from_t}")
     if sampling.inpaint_space not in ("x0", "xt"):
         raise ValueError(f"inpaint_space must be 'x0' or 'xt', got {sampling.inpaint_space!r}")
     model = Denoiser(cfg.denoiser)
@@ -129,7 +130,8 @@ def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConf
         project = replace = None
         active = lambda k: sched.timesteps[k] < sampling.inpaint_from_t
         if sampling.inpaint and sampling.inpaint_space == "x0":
-            project = lambda x0, x_t, k: jp.where(active(k), I.inpaint_features(x0[0], ref, prior.n_onset)[None], x0)
+            def project(x0, x_t, k):
+                return jp.where(active(k), I.inpaint_features(x0[0], ref, prior.n_onset)[None], x0)
         elif sampling.inpaint:
             def replace(x_prev, k):  # x_t space (RePaint): the known part of x_{k-1} is the prior noised to k-1
                 noise = jax.random.normal(jax.random.fold_in(k_n, k), ref.shape)
