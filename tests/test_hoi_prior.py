@@ -56,3 +56,26 @@ def test_real_omomo_clip_has_onset_and_geometric_contact(data_root):
     stored = H.stored_hand_contact(clip)
     both = stored.any(-1)
     assert (geo.any(-1)[both]).mean() > 0.6  # flagged contact frames are geometrically near too
+
+
+#: metres the object must be lifted above its rest height by the onset: the category is a carry, not a push
+LIFT_AT_ONSET = {"smallbox": 0.5, "clothesstand_left": 0.15, "clothesstand_right": 0.15, "largetable_carry": 0.4,
+                 "largetable_overhead": 1.2}
+
+
+@pytest.mark.parametrize("prefer_real", [True, False])
+def test_every_category_prior_holds_its_object_up_at_the_onset(request, prefer_real):
+    if prefer_real:
+        request.getfixturevalue("data_root")  # the real priors need ../shared (skips without it)
+    from hoijax.data.procedural import CATEGORY
+    from hoijax.planning.plan import prepare_prior
+    from hoijax.planning.runner import REAL_PRIOR, prior_clip
+
+    offsets = fitted_skeleton().offsets
+    for category, lift in LIFT_AT_ONSET.items():
+        clip, obj, source = prior_clip(category, prefer_real)
+        real = prefer_real and category in REAL_PRIOR
+        assert source == (f"omomo:{REAL_PRIOR[category]}" if real else f"procedural:{category}")
+        prior = prepare_prior(clip, offsets, obj.surface_points, 300, hands=CATEGORY[category].hands)
+        z = np.asarray(prior.object_pos)[:, 2]
+        assert z[int(prior.n_onset)] - z[0] > lift, (category, source, z[0], z[int(prior.n_onset)])

@@ -24,8 +24,10 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "data" / "checkpoints
 #: `OBJ=` values of the Makefile -> interaction category
 OBJECT_CATEGORY = {"largetable": "largetable_carry", "smallbox": "smallbox", "clothesstand": "clothesstand_right",
                    **{c: c for c in CATEGORIES}}
-#: categories with real OMOMO priors in OMOMO_retarget_all (the clip chosen when the data root has it)
-REAL_PRIOR = {"largetable_carry": "sub2_largetable_000", "smallbox": "sub2_smallbox_000"}
+#: categories with a real OMOMO prior in OMOMO_retarget_all (the clip chosen when the data root has it): clips
+#: whose object is held up at the onset (carry: 1.0 m, overhead: 1.9 m). OMOMO's smallbox clips only push the
+#: box along the floor, and sub2_largetable_000-002 pull the table, so those categories use other priors.
+REAL_PRIOR = {"largetable_carry": "sub2_largetable_003", "largetable_overhead": "sub2_largetable_007"}
 
 
 #: `STYLE=` values of the Makefile -> prompt-table style
