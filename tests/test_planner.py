@@ -22,7 +22,7 @@ from hoijax.planning.plan import SamplingConfig, make_planner, prepare_prior
 
 TINY = TR.PlannerConfig(denoiser=DenoiserConfig(nfeats=rep.NFEATS, latent_dim=32, num_layers=1, num_heads=2,
                                                 ff_size=64, text_dim=8),
-                        window=64, batch_size=4, warmup_steps=2)
+                        window=64, batch_size=4, warmup_steps=2, constraint_prob=0.5)  # both window kinds
 
 
 def fake_embed(texts):

@@ -57,8 +57,9 @@ class PlannerConfig:
     fps: float = 30.0
     # Training under the sampling constraint (constrain_windows): this fraction of windows gets an HOI
     # prefix and held interaction joints, onset drawn as a fraction of the window, body crossfaded over
-    # `constraint_blend` frames. 0 trains on plain windows (the runs before 2026-12-16).
-    constraint_prob: float = 0.5
+    # `constraint_blend` frames. 0 (plain windows, as MDM) is the default: at 0.5 a 2400-step CPU A/B lowered
+    # the text's effect on inpainted plans (docs/PLANNING.md).
+    constraint_prob: float = 0.0
     constraint_onset: tuple[float, float] = (0.1, 0.5)
     constraint_blend: int = 8
 
