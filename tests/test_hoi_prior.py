@@ -79,3 +79,12 @@ def test_every_category_prior_holds_its_object_up_at_the_onset(request, prefer_r
         prior = prepare_prior(clip, offsets, obj.surface_points, 300, hands=CATEGORY[category].hands)
         z = np.asarray(prior.object_pos)[:, 2]
         assert z[int(prior.n_onset)] - z[0] > lift, (category, source, z[0], z[int(prior.n_onset)])
+
+
+def test_a_missing_real_prior_clip_warns_and_falls_back(data_root, monkeypatch):
+    from hoijax.planning import runner
+
+    monkeypatch.setitem(runner.REAL_PRIOR, "smallbox", "sub99_smallbox_404")
+    with pytest.warns(UserWarning, match="sub99_smallbox_404"):
+        _, _, source = runner.prior_clip("smallbox")
+    assert source == "procedural:smallbox"

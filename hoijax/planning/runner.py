@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -62,6 +63,9 @@ def prior_clip(category: str, prefer_real: bool = True):
                 obj = load_object(cat.object_name)
                 if obj.source != "procedural":
                     return load_clips([REAL_PRIOR[category]])[0], obj, f"omomo:{REAL_PRIOR[category]}"
+            else:  # a data root without the named clip: say so rather than change the prior silently
+                warnings.warn(f"OMOMO clip {REAL_PRIOR[category]!r} not in the data root; "
+                              f"{category} uses its procedural prior", stacklevel=2)
         except FileNotFoundError:
             pass
     obj = load_object(cat.object_name, procedural=True)
