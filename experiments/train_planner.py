@@ -65,6 +65,8 @@ def main(argv=None) -> int:
                    help="small: latent 128, 3 layers, ff 512 (a CPU-trainable planner)")
     t.add_argument("--constraint-prob", type=float, default=None,
                    help="share of windows trained under the sampling constraint (PlannerConfig.constraint_prob)")
+    t.add_argument("--cond-every-frame", action="store_true", default=None,
+                   help="also add the condition token to every frame token (DenoiserConfig.cond_every_frame)")
     t.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from a shipped planner checkpoint (its size, weights and normaliser)")
     e = sub.add_parser("export")
@@ -88,12 +90,15 @@ def main(argv=None) -> int:
             cfg = dataclasses.replace(cfg, batch_size=args.batch)
         if args.constraint_prob is not None:
             cfg = dataclasses.replace(cfg, constraint_prob=args.constraint_prob)
+        if args.cond_every_frame:
+            cfg = dataclasses.replace(cfg, denoiser=dataclasses.replace(cfg.denoiser, cond_every_frame=True))
         if (args.run_dir / "config.json").exists():  # a resumed run keeps its own config
             import json
 
             cfg = TR.config_from_dict(json.loads((args.run_dir / "config.json").read_text()))
         elif args.init_from:
-            cfg = TR.start_from_checkpoint(args.run_dir, args.init_from, args.seed, args.constraint_prob)
+            cfg = TR.start_from_checkpoint(args.run_dir, args.init_from, args.seed, args.constraint_prob,
+                                          args.cond_every_frame)
         TR.train(args.run_dir, args.corpus, None, cfg, steps=args.steps, minutes=args.minutes, seed=args.seed,
                  ckpt_every=args.ckpt_every, log=lambda m: print(m, flush=True))
         return 0

@@ -63,6 +63,28 @@ def test_cond_drop_removes_text(setup):
     assert np.abs(a[1] - b[1]).max() > 1e-3  # the kept row still depends on it
 
 
+def test_cond_every_frame_starts_as_the_plain_model_and_then_feeds_each_frame(setup):
+    params, x, t, text, rng = setup
+    cfg = dataclasses.replace(CFG, cond_every_frame=True)
+    fresh = init_params(rng, cfg)
+    assert set(fresh) - set(params) == {"frame_cond"}
+    assert not np.any(fresh["frame_cond"]["kernel"]) and not np.any(fresh["frame_cond"]["bias"])
+    both = {**fresh, **params}  # a plain model's weights + the zero-initialised projection
+    np.testing.assert_allclose(_apply(both, x, t, text, None, None, rng, cfg=cfg),
+                               _apply(params, x, t, text, None, None, rng), atol=1e-6)
+    # once the projection is non-zero, the text's effect on x0 changes (it now also enters every frame)
+    w = jax.random.normal(rng, fresh["frame_cond"]["kernel"].shape) / math.sqrt(CFG.latent_dim)
+    fed = {**both, "frame_cond": {"kernel": w, "bias": fresh["frame_cond"]["bias"]}}
+    other = text + 5.0
+    delta = lambda p, c: np.abs(_apply(p, x, t, text, None, None, rng, cfg=c)
+                                - _apply(p, x, t, other, None, None, rng, cfg=c)).mean()
+    assert not np.allclose(delta(fed, cfg), delta(params, CFG), atol=1e-4)
+    # the projection sees the condition token, so dropping the text drops it from every frame as well
+    drop = jp.ones(B, bool)
+    np.testing.assert_allclose(_apply(fed, x, t, text, drop, None, rng, cfg=cfg),
+                               _apply(fed, x, t, other, drop, None, rng, cfg=cfg), atol=1e-6)
+
+
 def test_padded_frames_do_not_leak(setup):
     params, x, t, text, rng = setup
     mask = jp.array([[True] * T, [True] * 4 + [False] * 2, [True] * 2 + [False] * 4])

@@ -171,6 +171,19 @@ def test_training_resumes_exactly_and_exports(tmp_path, corpus_path):
     for a, b in zip(jax.tree.leaves((s_ft.params, s_ft.ema)), jax.tree.leaves((params, params)), strict=True):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(norm_ft["std"], norm["std"])
+    # ... and with the per-frame condition switched on: the shipped weights plus a zero frame_cond
+    cfg_fc = TR.start_from_checkpoint(tmp_path / "fc", out, cond_every_frame=True)
+    assert cfg_fc.denoiser == dataclasses.replace(TINY.denoiser, cond_every_frame=True)
+    s_fc, _ = TR.restore_state(tmp_path / "fc", TR.init_state(cfg_fc, jax.random.PRNGKey(3)))
+    assert not np.any(s_fc.params["frame_cond"]["kernel"])
+    for name in params:
+        for a, b in zip(jax.tree.leaves(s_fc.ema[name]), jax.tree.leaves(params[name]), strict=True):
+            np.testing.assert_array_equal(a, b)
+    s_fc, _ = TR.train(tmp_path / "fc", corpus_path, fake_embed, cfg_fc, steps=6, log_every=2, log=quiet)
+    assert np.any(s_fc.params["frame_cond"]["kernel"])  # it trains
+    with pytest.raises(ValueError, match="frame_cond"):  # and a model with it cannot drop it silently
+        TR.start_from_checkpoint(tmp_path / "fc2", TR.export_checkpoint(tmp_path / "fc", tmp_path / "fcx", "cpu"),
+                                 cond_every_frame=False)
 
 
 def test_plan_obeys_inpainting_and_carries_the_object(tmp_path, corpus_path, prior_clip):

@@ -7,6 +7,7 @@ token is prepended to the frames, the sinusoidal encoding is added to every toke
 position 0) and dropped out; a PyTorch-style post-norm TransformerEncoder (self-attn -> dropout ->
 add -> LayerNorm -> Linear, exact-erf GELU, dropout, Linear -> dropout -> add -> LayerNorm, eps 1e-5,
 no final norm) runs over T + 1 tokens; the first token is dropped and Linear(D, nfeats) gives x0.
+Optionally (`cond_every_frame`, not MDM's) the condition is also projected onto every frame token.
 Padded frames (`mask` False) are never attended to (MDM's src_key_padding_mask); their own outputs
 are still computed, as in PyTorch. Arrays are (batch, time, features); dropout draws from the
 'dropout' rng collection and is off when `deterministic`.
@@ -42,6 +43,10 @@ class DenoiserConfig:
     text_dim: int = 384  # MDM's CLIP ViT-B/32 text embedding is 512
     activation: str = "gelu"  # "gelu" (exact erf) or "relu", as torch's TransformerEncoderLayer
     max_len: int = 5000  # positional table length: frames + 1 and diffusion steps must stay below it
+    # Not in MDM: also add Linear(D, D)(condition token) to every frame token, so the text reaches each
+    # frame directly instead of only through attention to token 0. Zero-initialised, so switching it on
+    # for a trained MDM-layout model starts from that model's function (train.start_from_checkpoint).
+    cond_every_frame: bool = False
 
     def __post_init__(self):
         for name in ("nfeats", "latent_dim", "num_layers", "num_heads", "ff_size", "text_dim", "max_len"):
@@ -148,6 +153,8 @@ class Denoiser(nn.Module):
         emb = TimestepEmbedder(cfg.latent_dim, name="embed_timestep")(t) + nn.Dense(
             cfg.latent_dim, name="embed_text")(text)
         h = nn.Dense(cfg.latent_dim, name="input_proj")(x_t)
+        if cfg.cond_every_frame:
+            h = h + nn.Dense(cfg.latent_dim, kernel_init=nn.initializers.zeros, name="frame_cond")(emb)[:, None]
         seq = jp.concatenate([emb[:, None], h], axis=1)  # (B, T + 1, D), cond token first
         seq = seq + sinusoidal(jp.arange(T + 1), cfg.latent_dim)
         seq = nn.Dropout(cfg.dropout)(seq, deterministic=deterministic)

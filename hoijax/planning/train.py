@@ -278,17 +278,27 @@ def config_from_dict(d: dict) -> PlannerConfig:
     return PlannerConfig(**d)
 
 
-def start_from_checkpoint(run_dir: Path, ckpt_dir: Path, seed: int = 0,
-                          constraint_prob: float | None = None) -> PlannerConfig:
+def start_from_checkpoint(run_dir: Path, ckpt_dir: Path, seed: int = 0, constraint_prob: float | None = None,
+                          cond_every_frame: bool | None = None) -> PlannerConfig:
     """A new run in run_dir that starts from a shipped planner (fine-tuning): its config (with
-    `constraint_prob` if given), EMA weights as params and EMA, normaliser and step count; a fresh optimizer
-    (so the learning-rate warm-up runs again). Returns the run's config."""
+    `constraint_prob` / `cond_every_frame` if given), EMA weights as params and EMA, normaliser and step count;
+    a fresh optimizer (so the learning-rate warm-up runs again). Parameters the checkpoint lacks (the
+    zero-initialised `frame_cond` when `cond_every_frame` is switched on) start fresh. Returns the run's config."""
     cfg, params, norm = load_planner(ckpt_dir)
     if constraint_prob is not None:
         cfg = dataclasses.replace(cfg, constraint_prob=constraint_prob)
+    if cond_every_frame is not None:
+        den = dataclasses.replace(cfg.denoiser, cond_every_frame=cond_every_frame)
+        cfg = dataclasses.replace(cfg, denoiser=den)
+    state = init_state(cfg, jax.random.PRNGKey(seed))
+    extra = sorted(set(params) - set(state.params))
+    if extra:
+        raise ValueError(f"checkpoint {ckpt_dir} has parameters {extra} that the config "
+                         f"(cond_every_frame={cfg.denoiser.cond_every_frame}) does not use")
+    params = {**state.params, **params}
     manifest = json.loads((Path(ckpt_dir) / "manifest.json").read_text())
-    state = init_state(cfg, jax.random.PRNGKey(seed)).replace(
-        params=params, ema=params, step=jp.asarray(int(manifest.get("steps", 0)), jp.int32))
+    state = state.replace(params=params, ema=params, opt_state=make_optimizer(cfg).init(params),
+                          step=jp.asarray(int(manifest.get("steps", 0)), jp.int32))
     save_state(Path(run_dir), state, norm, cfg, {**manifest.get("data", {}), "init_from": str(ckpt_dir)})
     return cfg
 
