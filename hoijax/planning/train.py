@@ -297,8 +297,8 @@ def start_from_checkpoint(run_dir: Path, ckpt_dir: Path, seed: int = 0, constrai
                          f"(cond_every_frame={cfg.denoiser.cond_every_frame}) does not use")
     params = {**state.params, **params}
     manifest = json.loads((Path(ckpt_dir) / "manifest.json").read_text())
-    state = state.replace(params=params, ema=params, opt_state=make_optimizer(cfg).init(params),
-                          step=jp.asarray(int(manifest.get("steps", 0)), jp.int32))
+    # the fresh optimizer state of init_state already fits: same tree, and AdamW's moments start at zero
+    state = state.replace(params=params, ema=params, step=jp.asarray(int(manifest.get("steps", 0)), jp.int32))
     save_state(Path(run_dir), state, norm, cfg, {**manifest.get("data", {}), "init_from": str(ckpt_dir)})
     return cfg
 
