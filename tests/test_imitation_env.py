@@ -50,6 +50,7 @@ def test_reference_state_init_matches_the_reference(env_and_lib):
 def test_residual_actions_start_from_the_led_reference(env_and_lib):
     """ActionConfig 'residual': a = 0 gives the reference's next pose led by kd/kp x its joint velocity."""
     import dataclasses
+    import types
 
     from hoijax.envs.imitation import ActionConfig
     from hoijax.eval.imitation import mjx_pd_act
@@ -57,8 +58,9 @@ def test_residual_actions_start_from_the_led_reference(env_and_lib):
     env, lib = env_and_lib
     cfg = dataclasses.replace(env.cfg, action=ActionConfig(mode="residual", residual_scale=0.5))
     res = ImitationEnv(lib, cfg, env.mj_model)
-    s = res.reset_at(jp.asarray(0), jp.asarray(0.5), jax.random.PRNGKey(0))
-    s = s.replace(info={**s.info, "step": jp.asarray(3, jp.int32)})
+    # the targets read only the reference clock in info (an eager reset would run MJX op by op: minutes on CPU)
+    info = {"clip": jp.asarray(0, jp.int32), "t0": jp.asarray(0.5, jp.float32), "step": jp.asarray(3, jp.int32)}
+    s = types.SimpleNamespace(info=info)
     ref = reference_at(lib, s.info["clip"], 0.5 + 4 / 30.0)
     m = env.mj_model
     kd_over_kp = m.dof_damping[res._vdof] / m.actuator_gainprm[:, 0]

@@ -24,25 +24,25 @@ def _reference_positions(c):
     return reference_body_positions(c["root_pos"], c["root_quat"], c["dof"])
 
 
-def _ours(skel, c):
-    P, _ = jax.jit(forward_kinematics)(skel.offsets, jp.asarray(c["root_pos"], jp.float32),
-                                       jp.asarray(c["root_quat"], jp.float32),
-                                       jp.asarray(c["dof"], jp.float32))
-    return np.asarray(P, np.float64)
+@pytest.fixture(scope="module")
+def ours(clips):
+    """The fitted body's FK of every clip, in one jitted call over all frames (one compile, not one per length)."""
+    cat = {k: np.concatenate([c[k] for c in clips.values()]) for k in ("root_pos", "root_quat", "dof")}
+    P, _ = jax.jit(forward_kinematics)(skeleton.fitted_skeleton().offsets,
+                                       *(jp.asarray(cat[k], jp.float32) for k in ("root_pos", "root_quat", "dof")))
+    split = np.cumsum([len(c["dof"]) for c in clips.values()])[:-1]
+    return dict(zip(clips, np.split(np.asarray(P, np.float64), split), strict=True))
 
 
-def test_fitted_body_matches_reference_kinematics(clips):
-    skel = skeleton.fitted_skeleton()
-    err = np.concatenate([np.linalg.norm(_ours(skel, c) - _reference_positions(c), axis=-1)
-                          for c in clips.values()])
+def test_fitted_body_matches_reference_kinematics(clips, ours):
+    err = np.concatenate([np.linalg.norm(ours[n] - _reference_positions(c), axis=-1) for n, c in clips.items()])
     assert np.median(err, axis=0).max() < 0.01  # every one of the 52 bodies within 1 cm median
 
 
-def test_hand_contact_distance_on_fitted_body(clips, data_root):
+def test_hand_contact_distance_on_fitted_body(clips, ours, data_root):
     mesh = trimesh.load(data_root / "objects/largetable/largetable.obj", force="mesh", process=False)
-    skel = skeleton.fitted_skeleton()
-    d = np.concatenate([hand_surface_distance(_ours(skel, c), c["body_contact"], c["object_pos"],
-                                              c["object_quat"], mesh) for c in clips.values()])
+    d = np.concatenate([hand_surface_distance(ours[n], c["body_contact"], c["object_pos"],
+                                              c["object_quat"], mesh) for n, c in clips.items()])
     assert len(d) > 500
     assert np.median(d) <= 0.015
     assert (d < 0.03).mean() >= 0.65
