@@ -1,10 +1,11 @@
 """Forward kinematics of the 52-body humanoid in JAX: root pose + 153 hinge angles -> body poses.
 
-Pure and jittable; batch with jax.vmap or pass leading axes (they broadcast).
+Pure and jitted (it inlines into callers' jits); batch with jax.vmap or pass leading axes (they broadcast).
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jp
 import numpy as np
 
@@ -13,6 +14,22 @@ from hoijax.body import rotations as rot
 from hoijax.body.skeleton import Skeleton
 
 
+def _levels() -> list[tuple[np.ndarray, np.ndarray]]:
+    """(bodies, their parents) per tree depth 1..10: FK runs one batched step per depth, not one per body."""
+    depth = [0] * names.NUM_BODIES
+    for i in range(1, names.NUM_BODIES):
+        depth[i] = depth[names.PARENTS[i]] + 1
+    out = []
+    for d in range(1, max(depth) + 1):
+        idx = np.array([i for i in range(names.NUM_BODIES) if depth[i] == d])
+        out.append((idx, np.array([names.PARENTS[i] for i in idx])))
+    return out
+
+
+LEVELS = _levels()
+
+
+@jax.jit  # eager callers (data packing, metrics) get one compiled kernel, not hundreds of op-by-op dispatches
 def forward_kinematics(offsets, root_pos, root_quat, dof):
     """Body positions (..., 52, 3) and world quaternions (..., 52, 4, w-first).
 
@@ -21,13 +38,17 @@ def forward_kinematics(offsets, root_pos, root_quat, dof):
     dof: (..., 153) hinge angles in names.DOF_NAMES order.
     """
     offsets = jp.asarray(offsets, dtype=root_pos.dtype)
+    batch = jp.broadcast_shapes(root_pos.shape[:-1], root_quat.shape[:-1], dof.shape[:-1])
     local = rot.xyz_hinges_to_quat(dof.reshape(*dof.shape[:-1], names.NUM_BODIES - 1, 3))
-    pos, quat = [root_pos], [root_quat]
-    for i in range(1, names.NUM_BODIES):
-        p = names.PARENTS[i]
-        pos.append(pos[p] + rot.quat_rotate(quat[p], jp.broadcast_to(offsets[i], pos[p].shape)))
-        quat.append(rot.quat_mul(quat[p], local[..., i - 1, :]))
-    return jp.stack(pos, axis=-2), jp.stack(quat, axis=-2)
+    local = jp.broadcast_to(local, (*batch, names.NUM_BODIES - 1, 4))
+    pos = jp.zeros((*batch, names.NUM_BODIES, 3), root_pos.dtype).at[..., 0, :].set(root_pos)
+    quat = jp.zeros((*batch, names.NUM_BODIES, 4), root_pos.dtype).at[..., 0, :].set(root_quat)
+    for idx, par in LEVELS:
+        pq = quat[..., par, :]
+        step = rot.quat_rotate(pq, jp.broadcast_to(offsets[idx], pq[..., :3].shape))
+        pos = pos.at[..., idx, :].set(pos[..., par, :] + step)
+        quat = quat.at[..., idx, :].set(rot.quat_mul(pq, local[..., idx - 1, :]))
+    return pos, quat
 
 
 def skeleton_fk(skel: Skeleton):

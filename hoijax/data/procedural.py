@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import jax.numpy as jp
 import numpy as np
 import trimesh
@@ -206,10 +205,11 @@ def grasp_frames(cat: Category, geom: ObjectGeometry) -> dict[str, GraspFrame]:
 
 def _hand_rest(skel: Skeleton, finger_dof: np.ndarray):
     """Hand body positions / quaternions in the wrist frame (body pose zero: frames world-aligned)."""
-    dof = jp.zeros((finger_dof.shape[0], 153)).at[:, np.array(names.FINGER_DOF)].set(jp.asarray(finger_dof))
-    fk = jax.vmap(lambda d: forward_kinematics(jp.asarray(skel.offsets, jp.float32), jp.zeros(3),
-                                               jp.array([1.0, 0, 0, 0]), d))
-    P, Q = fk(dof.astype(jp.float32))
+    n = finger_dof.shape[0]
+    dof = np.zeros((n, 153), np.float32)
+    dof[:, np.array(names.FINGER_DOF)] = finger_dof
+    P, Q = forward_kinematics(jp.asarray(skel.offsets, jp.float32), jp.zeros((n, 3)),
+                              jp.tile(jp.array([1.0, 0, 0, 0]), (n, 1)), jp.asarray(dof))
     return np.asarray(P), np.asarray(Q)
 
 
@@ -487,7 +487,7 @@ def procedural_prior(category: str, skel: Skeleton, extents: np.ndarray, fps: fl
     rp, rq = np.asarray(rp, np.float64), np.asarray(rq, np.float64)
     dof = np.angle(np.exp(1j * np.asarray(dof, np.float64)))  # hinge angles into (-pi, pi]
     # object pose (canonical frame) read back from the solved wrists once held
-    P, Q = jax.jit(forward_kinematics)(jp.asarray(skel.offsets, jp.float32), jp.asarray(rp, jp.float32),
+    P, Q = forward_kinematics(jp.asarray(skel.offsets, jp.float32), jp.asarray(rp, jp.float32),
                                        jp.asarray(rq, jp.float32), jp.asarray(dof, jp.float32))
     P, Q = np.asarray(P, np.float64), np.asarray(Q, np.float64)
     obj_R = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
