@@ -200,7 +200,9 @@ def test_cache_writes_atomically(encoder, tmp_path, monkeypatch):
     def crash(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(text.os, "replace", crash)
+    import hoijax.atomic
+
+    monkeypatch.setattr(hoijax.atomic.os, "replace", crash)
     with pytest.raises(OSError, match="disk full"):
         text.EmbeddingCache(encoder, tmp_path)([prompt])
     assert list(tmp_path.iterdir()) == []  # neither a partial file nor a stray temp file

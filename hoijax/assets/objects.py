@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from hoijax.assets.reference import data_root
+from hoijax.atomic import savez
 
 OBJECT_NAMES = ("smallbox", "clothesstand", "largetable", "largebox")
 DENSITY = 200.0  # kg/m^3, paper supp. simulation table
@@ -112,12 +112,7 @@ def _coacd(mesh: trimesh.Trimesh, caps: HullCaps) -> list[np.ndarray]:
                             max_convex_hull=caps.max_hulls, decimate=True,
                             max_ch_vertex=caps.max_vertices, seed=0)
     hulls = [_hull(trimesh.Trimesh(v, f), caps.max_vertices) for v, f in parts]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    np.savez(buf, **{f"h{i}": h for i, h in enumerate(hulls)})
-    tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
+    savez(path, **{f"h{i}": h for i, h in enumerate(hulls)})  # a unique temp file: parallel writers are safe
     return hulls
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hoijax.atomic import write_bytes
 from hoijax.body import names
 
 TABLE_DIR = Path(__file__).resolve().parents[1] / "assets" / "tables"
@@ -121,10 +122,7 @@ def save_table(skel: Skeleton, extra: dict, path: Path = SKELETON_TABLE) -> None
         "offsets": np.round(skel.offsets, 6).tolist(),
         **extra,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(path)
+    write_bytes(path, json.dumps(doc, indent=1).encode())
 
 
 def load_table(path: Path = SKELETON_TABLE) -> dict:

@@ -18,16 +18,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import flax.linen as nn
 import jax
 import jax.numpy as jp
 import numpy as np
+
+from hoijax.atomic import write_with
 
 EMBED_DIM = 384
 CACHE_DIR = Path(__file__).resolve().parents[2] / "data" / "cache" / "text"
@@ -326,21 +325,6 @@ def cache_key(encoder: TextEncoder, prompt: str) -> str:
     return h.hexdigest()[:32]
 
 
-def _write_atomic(path: Path, array: np.ndarray) -> None:
-    """np.save to a temp file in the same folder, then os.replace (readers never see a partial file)."""
-    buf = io.BytesIO()
-    np.save(buf, array)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 class EmbeddingCache:
     """Prompt -> (384,) embedding, memoised in memory and on disk (`directory`/<cache_key>.npy)."""
 
@@ -374,7 +358,7 @@ class EmbeddingCache:
             for p, v in zip(missing, encode(self.encoder, missing), strict=True):
                 v = np.array(v, np.float32)
                 if self.directory is not None:
-                    _write_atomic(self.directory / f"{cache_key(self.encoder, p)}.npy", v)
+                    write_with(self.directory / f"{cache_key(self.encoder, p)}.npy", lambda f, v=v: np.save(f, v))
                 v.setflags(write=False)
                 self._memory[p] = v
         if not prompts:
