@@ -154,7 +154,6 @@ class ClipKinematics:
 
 
 _FK_BUCKET = 128
-_jit_fk = jax.jit(forward_kinematics)
 
 
 def kinematics(clip: MotionClip, offsets) -> ClipKinematics:
@@ -163,7 +162,8 @@ def kinematics(clip: MotionClip, offsets) -> ClipKinematics:
     n = int(np.ceil(T / _FK_BUCKET) * _FK_BUCKET)  # pad to a bucket: one FK compile per bucket, not per length
     pad = lambda a: jp.asarray(np.concatenate([np.asarray(a, np.float32),
                                                np.repeat(np.asarray(a, np.float32)[-1:], n - T, 0)], 0))
-    P, Q = _jit_fk(jp.asarray(offsets, jp.float32), pad(clip.root_pos), pad(clip.root_quat), pad(clip.dof))
+    P, Q = forward_kinematics(jp.asarray(offsets, jp.float32), pad(clip.root_pos), pad(clip.root_quat),
+                              pad(clip.dof))
     P, Q = np.asarray(P)[:T], np.asarray(Q)[:T]
     vel = np.gradient(P, 1.0 / clip.fps, axis=0) if clip.num_frames > 1 else np.zeros_like(P)
     return ClipKinematics(P, Q, vel, angular_velocity(Q, clip.fps))
