@@ -133,7 +133,7 @@ def yaw_translate(clip: MotionClip, yaw: float, offset_xy=(0.0, 0.0)) -> MotionC
     qz = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)], np.float32)
     shift = np.array([offset_xy[0], offset_xy[1], 0.0], np.float32)
     tp = lambda p: None if p is None else np.asarray(p) @ R.T + shift
-    tq = lambda q: None if q is None else np.asarray(rot.quat_mul(jp.asarray(qz), jp.asarray(q)))
+    tq = lambda q: None if q is None else np.asarray(rot.quat_mul(np.asarray(qz), np.asarray(q)))
     return clip.replace(root_pos=tp(clip.root_pos), root_quat=tq(clip.root_quat),
                         object_pos=tp(clip.object_pos), object_quat=tq(clip.object_quat))
 
@@ -177,7 +177,7 @@ def angular_velocity(q: np.ndarray, fps: float) -> np.ndarray:
     qp = np.concatenate([q[:1], q[:-1]], 0)
     dt = np.full((q.shape[0],) + (1,) * (q.ndim - 1), 2.0 / fps)
     dt[0] = dt[-1] = 1.0 / fps
-    dq = np.asarray(rot.quat_mul(jp.asarray(qn), rot.quat_conj(jp.asarray(qp))))
+    dq = np.asarray(rot.quat_mul(np.asarray(qn), rot.quat_conj(np.asarray(qp))))
     dq = dq * np.sign(dq[..., :1] + 1e-12)
     axis_angle = 2.0 * dq[..., 1:] * (np.arccos(np.clip(dq[..., :1], -1, 1)) /
                                       np.maximum(np.sqrt(1 - np.clip(dq[..., :1] ** 2, 0, 1)), 1e-8))

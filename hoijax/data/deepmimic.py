@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import jax.numpy as jp
 import numpy as np
 
 from hoijax.assets.reference import data_root
@@ -57,7 +56,7 @@ def _conv(R: np.ndarray) -> np.ndarray:
 
 
 def _qmat(q: np.ndarray) -> np.ndarray:
-    return _conv(np.asarray(rot.quat_to_mat(jp.asarray(q / np.linalg.norm(q, axis=-1, keepdims=True)))))
+    return _conv(np.asarray(rot.quat_to_mat(np.asarray(q / np.linalg.norm(q, axis=-1, keepdims=True)))))
 
 
 def _hinge_z(angle: np.ndarray) -> np.ndarray:
@@ -95,7 +94,7 @@ def parse_frames(frames: np.ndarray, leg_length: float) -> dict[str, np.ndarray]
         local[f"{s}_Elbow"] = A.T @ parts[p + "elbow"] @ A
     G = retarget.globals_from_locals(R_root, local, T)
     dof = retarget.set_relaxed_hands(retarget.dof_from_globals(G))
-    return {"root_pos": root_pos, "root_quat": np.asarray(rot.mat_to_quat(jp.asarray(R_root))), "dof": dof}
+    return {"root_pos": root_pos, "root_quat": np.asarray(rot.mat_to_quat(np.asarray(R_root))), "dof": dof}
 
 
 def chain_cycles(clip: MotionClip, cycles: int) -> MotionClip:

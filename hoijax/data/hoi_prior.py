@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax.numpy as jp
 import numpy as np
 
 from hoijax.body import names
@@ -28,7 +27,7 @@ class PriorConfig:
 
 def object_points_world(points_obj: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """(P, 3) object-frame points -> (T, P, 3) world, for poses (T, 3), (T, 4 w-first)."""
-    R = np.asarray(rot.quat_to_mat(jp.asarray(quat)))
+    R = np.asarray(rot.quat_to_mat(np.asarray(quat)))
     return np.einsum("tij,pj->tpi", R, points_obj) + pos[:, None]
 
 
@@ -63,7 +62,7 @@ def contact_anchors(clip: MotionClip, offsets, surface_obj: np.ndarray, n_onset:
     if not clip.has_object:
         raise ValueError(f"clip {clip.name} has no object: no anchors")
     kin = kinematics(clip, offsets)
-    R = np.asarray(rot.quat_to_mat(jp.asarray(clip.object_quat[n_onset])))
+    R = np.asarray(rot.quat_to_mat(np.asarray(clip.object_quat[n_onset])))
     surf_w = surface_obj @ R.T + np.asarray(clip.object_pos[n_onset])
     out = {}
     for s in hands:

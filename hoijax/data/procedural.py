@@ -271,7 +271,7 @@ def close_fingers(skel: Skeleton, geom: ObjectGeometry, side: str, R: np.ndarray
         b3 = ids[1]
         tip_local = skel.offsets[b3] * (0.018 / np.linalg.norm(skel.offsets[b3]))
         Pi, Qi = P[i * steps:(i + 1) * steps], Q[i * steps:(i + 1) * steps]
-        tip = Pi[:, b3] + np.asarray(rot.quat_rotate(jp.asarray(Qi[:, b3]), jp.asarray(tip_local)))
+        tip = Pi[:, b3] + np.asarray(rot.quat_rotate(np.asarray(Qi[:, b3]), np.asarray(tip_local)))
         pts = np.concatenate([Pi[:, ids], tip[:, None]], 1) @ R.T + t  # (S, 3, 3) canonical
         clear = geom.sdf(pts).min(-1)
         ok = clear >= FINGER_CLEARANCE
@@ -300,11 +300,11 @@ def _smooth(a):
 
 
 def _mat_to_quat(R) -> np.ndarray:
-    return np.asarray(rot.mat_to_quat(jp.asarray(R, jp.float32)), np.float64)
+    return np.asarray(rot.mat_to_quat(np.asarray(R, np.float32)), np.float64)
 
 
 def _quat_to_mat(q) -> np.ndarray:
-    return np.asarray(rot.quat_to_mat(jp.asarray(q, jp.float32)), np.float64)
+    return np.asarray(rot.quat_to_mat(np.asarray(q, np.float32)), np.float64)
 
 
 def _slerp(q0, q1, a):

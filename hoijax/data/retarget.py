@@ -12,7 +12,6 @@ from __future__ import annotations
 import functools
 from typing import TYPE_CHECKING
 
-import jax.numpy as jp
 import numpy as np
 
 from hoijax.body import names
@@ -25,9 +24,9 @@ if TYPE_CHECKING:
 
 def dof_from_globals(G: np.ndarray) -> np.ndarray:
     """(T, 52, 3, 3) world rotations of all bodies -> (T, 153) hinge angles."""
-    G = jp.asarray(G)
+    G = np.asarray(G)
     par = np.array(names.PARENTS[1:])
-    local = jp.einsum("tjba,tjbc->tjac", G[:, par], G[:, 1:])  # G_parent^T G_j
+    local = np.einsum("tjba,tjbc->tjac", G[:, par], G[:, 1:])  # G_parent^T G_j
     return np.asarray(rot.mat_to_xyz_hinges(local).reshape(G.shape[0], 153))
 
 
@@ -52,7 +51,7 @@ ARMS_DOWN = {"L": rot_x(-90.0), "R": rot_x(90.0)}
 
 def fractional_rotation(R: np.ndarray, frac: float) -> np.ndarray:
     """R^frac via the rotation vector (spreads one source joint over several of ours)."""
-    v = rot.quat_to_axis_angle(rot.mat_to_quat(jp.asarray(R)))
+    v = rot.quat_to_axis_angle(rot.mat_to_quat(np.asarray(R)))
     return np.asarray(rot.quat_to_mat(rot.axis_angle_to_quat(v * frac)))
 
 
@@ -62,8 +61,8 @@ def relaxed_hand_dof() -> np.ndarray:
     from mannequin import _io
 
     aa = smplx_to_zup(_io.load_calibration(dtype=np.float64).hand_mean)  # (30, 3), our finger order
-    R = np.asarray(rot.quat_to_mat(rot.axis_angle_to_quat(jp.asarray(aa))))
-    ang = np.asarray(rot.mat_to_xyz_hinges(jp.asarray(R))).reshape(-1)
+    R = np.asarray(rot.quat_to_mat(rot.axis_angle_to_quat(np.asarray(aa))))
+    ang = np.asarray(rot.mat_to_xyz_hinges(np.asarray(R))).reshape(-1)
     lo, hi = finger_ranges_rad()
     return np.clip(ang, lo, hi)
 
@@ -98,7 +97,7 @@ def lowest_sole_height(body_pos: np.ndarray, body_quat: np.ndarray, soles: dict[
     """(T,) height of the lowest foot-sole corner per frame."""
     zs = []
     for b, pts in soles.items():
-        R = np.asarray(rot.quat_to_mat(jp.asarray(body_quat[:, b])))
+        R = np.asarray(rot.quat_to_mat(np.asarray(body_quat[:, b])))
         zs.append((body_pos[:, b, None, :] + np.einsum("tij,pj->tpi", R, pts))[..., 2].min(-1))
     return np.min(np.stack(zs, -1), -1)
 
@@ -186,7 +185,7 @@ def _align(v1: np.ndarray, v2: np.ndarray) -> np.ndarray:
 
 def _hinges_near(R: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """x, y, z hinges (..., 3) of R, of its two decompositions the one nearest `ref` (2 pi wraps too)."""
-    a = np.asarray(rot.mat_to_xyz_hinges(jp.asarray(R)), np.float64)
+    a = np.asarray(rot.mat_to_xyz_hinges(np.asarray(R)), np.float64)
     b = a + np.array([np.pi, 0.0, np.pi])
     b[..., 1] = np.pi - a[..., 1]  # (a + pi, pi - b, c + pi) is the same rotation
     cand = np.stack([a, b])
@@ -224,7 +223,7 @@ def floor_feet(clip: MotionClip, offsets, table_geoms, toe_bend_deg: float = TOE
 
     kin = kinematics(clip, offsets)
     P = np.asarray(kin.body_pos, np.float64)
-    G = np.asarray(rot.quat_to_mat(jp.asarray(kin.body_quat, jp.float32)), np.float64)
+    G = np.asarray(rot.quat_to_mat(np.asarray(kin.body_quat, np.float32)), np.float64)
     v = np.linalg.norm(np.gradient(P, 1.0 / clip.fps, axis=0), axis=-1) if len(P) > 1 else np.zeros(P.shape[:2])
     soles = sole_points(table_geoms)
     dof = np.array(clip.dof, np.float64)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import jax.numpy as jp
 import numpy as np
 
 from hoijax.body import names
@@ -27,11 +26,11 @@ SMPLX_HAND_ORDER = tuple(b for b in names.FINGER_BODIES)  # index, middle, pinky
 
 
 def _aa_to_mat(aa):
-    return np.asarray(rot.quat_to_mat(rot.axis_angle_to_quat(jp.asarray(aa, jp.float32))), np.float64)
+    return np.asarray(rot.quat_to_mat(rot.axis_angle_to_quat(np.asarray(aa, np.float32))), np.float64)
 
 
 def _mat_to_aa(R):
-    return np.asarray(rot.quat_to_axis_angle(rot.mat_to_quat(jp.asarray(R))), np.float64)
+    return np.asarray(rot.quat_to_axis_angle(rot.mat_to_quat(np.asarray(R))), np.float64)
 
 
 def pelvis_rest(betas: np.ndarray) -> np.ndarray:
@@ -58,14 +57,14 @@ def params_to_arrays(poses: np.ndarray, trans: np.ndarray, betas: np.ndarray) ->
         raise ValueError(f"SMPL-X poses must be (T, 165) or (T, 156), got {poses.shape}")
     R_go = _aa_to_mat(body[:, 0])
     local = P @ _aa_to_mat(np.concatenate([body[:, 1:], hands], 1)) @ P.T  # (T, 51, 3, 3)
-    hinge = np.asarray(rot.mat_to_xyz_hinges(jp.asarray(local)))
+    hinge = np.asarray(rot.mat_to_xyz_hinges(np.asarray(local)))
     order = list(SMPLX_BODY_ORDER[1:]) + list(SMPLX_HAND_ORDER)
     dof = np.zeros((T, 51, 3))
     for k, b in enumerate(order):
         dof[:, names.JOINT_BODIES.index(b)] = hinge[:, k]
     R_root = R_go @ P.T
     root_pos = np.asarray(trans, np.float64) + R_go @ pelvis_rest(betas)
-    return {"root_pos": root_pos, "root_quat": np.asarray(rot.mat_to_quat(jp.asarray(R_root))),
+    return {"root_pos": root_pos, "root_quat": np.asarray(rot.mat_to_quat(np.asarray(R_root))),
             "dof": dof.reshape(T, 153)}
 
 
@@ -73,9 +72,9 @@ def arrays_to_params(root_pos, root_quat, dof, betas=None) -> dict[str, np.ndarr
     """Inverse of params_to_arrays: our clip arrays -> SMPL-X poses (T, 165), trans, betas."""
     T = len(dof)
     betas = np.zeros(10) if betas is None else np.asarray(betas)
-    R_root = np.asarray(rot.quat_to_mat(jp.asarray(root_quat, jp.float32)))
+    R_root = np.asarray(rot.quat_to_mat(np.asarray(root_quat, np.float32)))
     R_go = R_root @ P
-    local = np.asarray(rot.quat_to_mat(rot.xyz_hinges_to_quat(jp.asarray(dof, jp.float32).reshape(T, 51, 3))))
+    local = np.asarray(rot.quat_to_mat(rot.xyz_hinges_to_quat(np.asarray(dof, np.float32).reshape(T, 51, 3))))
     local_s = P.T @ local @ P
     order = list(SMPLX_BODY_ORDER[1:]) + list(SMPLX_HAND_ORDER)
     aa = np.zeros((T, 55, 3))
