@@ -31,10 +31,10 @@ def _card() -> str:
 
 def pack(out: Path, corpus: Path | None) -> None:
     from hoijax.atomic import savez
-    from hoijax.planning.corpus import CACHE, build_corpus
+    from hoijax.planning.corpus import CORPUS, build_corpus
     from hoijax.planning.text import EmbeddingCache, load_text_encoder
 
-    path = corpus or CACHE / "corpus.npz"
+    path = corpus or CORPUS
     if not path.exists():
         build_corpus(path)
     with np.load(path) as z:

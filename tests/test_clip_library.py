@@ -42,6 +42,26 @@ def test_resample_interpolates_positions_and_rotations():
     np.testing.assert_allclose(np.asarray(r.dof)[:, k], np.arange(61) / 60.0, atol=1e-6)
 
 
+def test_resample_interpolates_joints_as_rotations_across_a_hinge_branch_jump():
+    # a knee bending about y from 80 to 100 deg passes the XYZ hinges' gimbal lock: the second frame's
+    # hinges are (pi, 80 deg, pi); a lerp of angles would give (pi/2, 80, pi/2) in between, far from Ry(90)
+    from hoijax.body import rotations as rot
+    k = names.DOF_NAMES.index("L_Knee_x")
+    R1 = rot.quat_to_mat(rot.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.deg2rad(100.0)))
+    dof = np.zeros((2, 153))
+    dof[0, k:k + 3] = [0.0, np.deg2rad(80.0), 0.0]
+    dof[1, k:k + 3] = rot.mat_to_xyz_hinges(R1)
+    assert abs(dof[1, k]) > 3.0  # the branch jump this test is about
+    c = C.from_arrays("knee", 15.0, np.zeros((2, 3)) + [0, 0, 0.9], np.tile([1.0, 0, 0, 0], (2, 1)), dof)
+    r = C.resample(c, 30.0)
+    assert r.num_frames == 3
+    mid = rot.quat_to_mat(rot.xyz_hinges_to_quat(np.asarray(r.dof, np.float64)[1, k:k + 3]))
+    want = rot.quat_to_mat(rot.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.deg2rad(90.0)))
+    np.testing.assert_allclose(mid, want, atol=1e-5)
+    ends = rot.quat_to_mat(rot.xyz_hinges_to_quat(np.asarray(r.dof, np.float64)[[0, 2], k:k + 3]))
+    np.testing.assert_allclose(ends, rot.quat_to_mat(rot.xyz_hinges_to_quat(dof[:, k:k + 3])), atol=1e-5)
+
+
 def test_crop_and_bounds():
     c = _toy()
     assert C.crop(c, 5, 15).num_frames == 10

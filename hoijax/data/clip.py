@@ -75,7 +75,12 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def resample(clip: MotionClip, fps: float) -> MotionClip:
-    """Resample to `fps` (lerp for positions and unwrapped angles, slerp for quaternions)."""
+    """Resample to `fps`: lerp for positions, slerp for the root, the object and every joint's rotation.
+
+    Joints are interpolated as rotations, not as hinge angles: near the XYZ hinges' gimbal lock the
+    decomposition jumps between branches (a, b, c) and (a + pi, pi - b, c + pi) from one frame to the
+    next, and a lerp across that jump gives a pose neither frame has.
+    """
     T = clip.num_frames
     n = int(np.floor(clip.duration * fps + 1e-6)) + 1
     src = np.arange(n) * clip.fps / fps
@@ -84,11 +89,12 @@ def resample(clip: MotionClip, fps: float) -> MotionClip:
     w = (src - i0)[:, None]
     lerp = lambda a: None if a is None else (1 - w) * np.asarray(a)[i0] + w * np.asarray(a)[i1]
     slerp = lambda q: None if q is None else _slerp(np.asarray(q)[i0], np.asarray(q)[i1], w)
-    dof = np.unwrap(np.asarray(clip.dof), axis=0)
+    joint_quat = rot.xyz_hinges_to_quat(np.asarray(clip.dof, np.float64).reshape(T, -1, 3))  # (T, 51, 4)
+    dof = rot.mat_to_xyz_hinges(rot.quat_to_mat(_slerp(joint_quat[i0], joint_quat[i1], w[:, :, None])))
     nearest = np.where(w[:, 0] < 0.5, i0, i1)
     return clip.replace(
         root_pos=lerp(clip.root_pos).astype(np.float32), root_quat=slerp(clip.root_quat).astype(np.float32),
-        dof=np.angle(np.exp(1j * ((1 - w) * dof[i0] + w * dof[i1]))).astype(np.float32),  # back to (-pi, pi]
+        dof=dof.reshape(n, -1).astype(np.float32),
         object_pos=None if clip.object_pos is None else lerp(clip.object_pos).astype(np.float32),
         object_quat=None if clip.object_quat is None else slerp(clip.object_quat).astype(np.float32),
         body_contact=np.asarray(clip.body_contact)[nearest],

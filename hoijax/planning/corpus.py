@@ -31,8 +31,11 @@ from hoijax.body.skeleton import fitted_skeleton, load_table
 from hoijax.data.clip import MotionClip, mirror
 from hoijax.planning import representation as rep
 
-LOADER_VERSION = "2"  # 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
+# 3: joints resampled as rotations (slerp), not as hinge angles
+# 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
+LOADER_VERSION = "3"
 CACHE = Path(__file__).resolve().parents[2] / "data" / "cache" / "planner"
+CORPUS = CACHE / f"corpus_v{LOADER_VERSION}.npz"  # the default corpus file; a new loader version rebuilds it
 FPS = 30.0
 
 
@@ -190,7 +193,7 @@ def clip_entries(clip: MotionClip, source: str, offsets) -> list[dict]:
 
 def build_corpus(path: Path | None = None, root: Path | None = None, log=print) -> Path:
     """Every available source clip (and mirror) in one corpus file; returns its path."""
-    return write_corpus(source_clips(root, log), path or CACHE / "corpus.npz", log)
+    return write_corpus(source_clips(root, log), path or CORPUS, log)
 
 
 if __name__ == "__main__":
