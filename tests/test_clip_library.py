@@ -58,8 +58,9 @@ def test_resample_interpolates_joints_as_rotations_across_a_hinge_branch_jump():
     mid = rot.quat_to_mat(rot.xyz_hinges_to_quat(np.asarray(r.dof, np.float64)[1, k:k + 3]))
     want = rot.quat_to_mat(rot.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.deg2rad(90.0)))
     np.testing.assert_allclose(mid, want, atol=1e-5)
-    ends = rot.quat_to_mat(rot.xyz_hinges_to_quat(np.asarray(r.dof, np.float64)[[0, 2], k:k + 3]))
-    np.testing.assert_allclose(ends, rot.quat_to_mat(rot.xyz_hinges_to_quat(dof[:, k:k + 3])), atol=1e-5)
+    # and the hinges stay on the first frame's branch: a continuous knee, (0, 80 -> 90 -> 100 deg, 0)
+    np.testing.assert_allclose(np.asarray(r.dof)[:, k:k + 3], np.deg2rad([[0, 80, 0], [0, 90, 0], [0, 100, 0]]),
+                               atol=1e-5)
 
 
 def test_crop_and_bounds():

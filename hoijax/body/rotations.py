@@ -7,6 +7,7 @@ XLA kernels for them.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -95,6 +96,47 @@ def mat_to_xyz_hinges(R):
     b = xp.arctan2(R[..., 0, 2], xp.sqrt(R[..., 1, 2] ** 2 + R[..., 2, 2] ** 2))
     c = xp.arctan2(-R[..., 0, 1], R[..., 0, 0])
     return xp.stack([a, b, c], axis=-1)
+
+
+def _wrap(a):
+    """Angles to [-pi, pi)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def nearest_xyz_hinges(angles, ref):
+    """Of the XYZ triples of the rotation `angles` (..., 3), the one nearest `ref` (each angle within pi of it).
+
+    Every rotation has two triples, (a, b, c) and (a + pi, pi - b, c + pi), each up to 2 pi per angle.
+    `mat_to_xyz_hinges` returns the one with |b| <= pi/2.
+    """
+    xp = _xp(angles, ref)
+    flip = xp.stack([angles[..., 0] + np.pi, np.pi - angles[..., 1], angles[..., 2] + np.pi], -1)
+    cand = ref + _wrap(xp.stack([angles, flip]) - ref)  # (2, ..., 3)
+    far = ((cand[1] - ref) ** 2).sum(-1) < ((cand[0] - ref) ** 2).sum(-1)
+    return xp.where(far[..., None], cand[1], cand[0])
+
+
+def continuous_xyz_hinges(angles, start=None):
+    """(T, ..., 3) XYZ hinge triples -> the same rotations, each frame on the branch nearest the frame before.
+
+    A joint bending past 90 deg about y otherwise jumps by pi in x and z from one frame to the next
+    (`mat_to_xyz_hinges` keeps |b| <= pi/2), and PD targets must not. Frame 0 takes the triple nearest
+    `start` (default: frame 0 as given). Angles come back wrapped to [-pi, pi), the joints' +-180 deg
+    range, so a hinge crossing 180 deg still wraps by 2 pi.
+    """
+    xp = _xp(angles)
+    prev = angles[0] if start is None else start
+    if xp is np:
+        out = np.empty_like(angles)
+        for t in range(angles.shape[0]):
+            out[t] = prev = nearest_xyz_hinges(angles[t], prev)
+        return _wrap(out)
+
+    def step(prev, a):
+        near = nearest_xyz_hinges(a, prev)
+        return near, near
+
+    return _wrap(jax.lax.scan(step, jnp.asarray(prev, angles.dtype), angles)[1])
 
 
 def mat_to_quat(R):

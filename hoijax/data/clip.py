@@ -79,7 +79,8 @@ def resample(clip: MotionClip, fps: float) -> MotionClip:
 
     Joints are interpolated as rotations, not as hinge angles: near the XYZ hinges' gimbal lock the
     decomposition jumps between branches (a, b, c) and (a + pi, pi - b, c + pi) from one frame to the
-    next, and a lerp across that jump gives a pose neither frame has.
+    next, and a lerp across that jump gives a pose neither frame has. The hinges then stay on the
+    branch nearest the frame before (`continuous_xyz_hinges`), starting from the clip's first frame.
     """
     T = clip.num_frames
     n = int(np.floor(clip.duration * fps + 1e-6)) + 1
@@ -91,6 +92,7 @@ def resample(clip: MotionClip, fps: float) -> MotionClip:
     slerp = lambda q: None if q is None else _slerp(np.asarray(q)[i0], np.asarray(q)[i1], w)
     joint_quat = rot.xyz_hinges_to_quat(np.asarray(clip.dof, np.float64).reshape(T, -1, 3))  # (T, 51, 4)
     dof = rot.mat_to_xyz_hinges(rot.quat_to_mat(_slerp(joint_quat[i0], joint_quat[i1], w[:, :, None])))
+    dof = rot.continuous_xyz_hinges(dof, start=np.asarray(clip.dof, np.float64)[0].reshape(-1, 3))
     nearest = np.where(w[:, 0] < 0.5, i0, i1)
     return clip.replace(
         root_pos=lerp(clip.root_pos).astype(np.float32), root_quat=slerp(clip.root_quat).astype(np.float32),

@@ -27,7 +27,7 @@ def dof_from_globals(G: np.ndarray) -> np.ndarray:
     G = np.asarray(G)
     par = np.array(names.PARENTS[1:])
     local = np.einsum("tjba,tjbc->tjac", G[:, par], G[:, 1:])  # G_parent^T G_j
-    return np.asarray(rot.mat_to_xyz_hinges(local).reshape(G.shape[0], 153))
+    return rot.continuous_xyz_hinges(rot.mat_to_xyz_hinges(local)).reshape(G.shape[0], 153)
 
 
 def globals_from_locals(root: np.ndarray, local: dict[str, np.ndarray], T: int) -> np.ndarray:
@@ -185,13 +185,7 @@ def _align(v1: np.ndarray, v2: np.ndarray) -> np.ndarray:
 
 def _hinges_near(R: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """x, y, z hinges (..., 3) of R, of its two decompositions the one nearest `ref` (2 pi wraps too)."""
-    a = np.asarray(rot.mat_to_xyz_hinges(np.asarray(R)), np.float64)
-    b = a + np.array([np.pi, 0.0, np.pi])
-    b[..., 1] = np.pi - a[..., 1]  # (a + pi, pi - b, c + pi) is the same rotation
-    cand = np.stack([a, b])
-    cand = ref + (cand - ref + np.pi) % (2 * np.pi) - np.pi
-    pick = np.argmin(np.sum((cand - ref) ** 2, -1), 0)
-    return np.take_along_axis(cand, pick[None, ..., None], 0)[0]
+    return rot.nearest_xyz_hinges(rot.mat_to_xyz_hinges(np.asarray(R, np.float64)), np.asarray(ref, np.float64))
 
 
 def _hinge_mats(dof3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

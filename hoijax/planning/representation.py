@@ -121,7 +121,7 @@ def decode(feats, fps: float, start_pos=None, start_yaw=0.0):
     root_pos = jp.concatenate([xy, feats[:, ROOT_HEIGHT]], -1)
     R_root = yaw_matrix(yaw) @ sixd_to_mat(feats[:, ROOT_ROT])
     R_joint = sixd_to_mat(feats[:, JOINT_ROT].reshape(T, -1, 6))
-    body_dof = rot.mat_to_xyz_hinges(R_joint).reshape(T, -1)
+    body_dof = rot.continuous_xyz_hinges(rot.mat_to_xyz_hinges(R_joint)).reshape(T, -1)
     return root_pos, rot.mat_to_quat(R_root), body_dof, feats[:, FOOT_CONTACT]
 
 
