@@ -47,6 +47,17 @@ def test_features_round_trip_in_the_canonical_frame():
     np.testing.assert_allclose(rep.heading(cq[0]), 0.0, atol=1e-6)
 
 
+def test_decode_keeps_a_knee_past_90_degrees_on_one_hinge_branch():
+    T = 12
+    deg = jp.linspace(60.0, 140.0, T)
+    dof = jp.zeros((T, 153)).at[:, names.DOF_NAMES.index("L_Knee_y")].set(jp.deg2rad(deg))
+    root_pos = jp.tile(jp.array([0.0, 0.0, 0.9]), (T, 1))
+    f = rep.encode(root_pos, jp.tile(jp.array([1.0, 0, 0, 0]), (T, 1)), dof, jp.zeros((T, 4)), 30.0)
+    body_dof = np.asarray(rep.decode(f, 30.0)[2]).reshape(T, 21, 3)
+    knee = body_dof[:, list(names.BODY_JOINTS).index("L_Knee")]
+    np.testing.assert_allclose(np.rad2deg(knee), np.stack([0 * deg, deg, 0 * deg], -1), atol=1e-3)
+
+
 def test_sixd_gram_schmidt_and_foot_contacts():
     R = rot.quat_to_mat(rot.quat_normalize(jp.array([0.3, -0.5, 0.2, 0.8])))
     np.testing.assert_allclose(rep.sixd_to_mat(rep.mat_to_6d(R)), R, atol=1e-6)
