@@ -44,3 +44,12 @@ def test_a_knee_bending_past_90_degrees_keeps_continuous_hinges():
     np.testing.assert_allclose(c2[:, 1], c, atol=1e-9)
     np.testing.assert_allclose(np.abs(c2[0, 0]), [np.pi, np.pi, np.pi], atol=1e-9)
     np.testing.assert_allclose(rot.quat_to_mat(rot.xyz_hinges_to_quat(c2[:, 0])), R, atol=1e-9)
+
+
+def test_no_branch_change_far_from_gimbal_lock():
+    # b = 30 deg and a 2.5 rad step in x and z: the other triple, (a + pi, 150 deg, c + pi), is nearer the
+    # frame before, but b is 60 deg from gimbal lock, so the clip stays on its branch
+    a0 = np.array([0.0, np.deg2rad(30.0), 0.0])
+    a1 = np.array([2.5, np.deg2rad(30.0), 2.5])
+    assert abs(rot.nearest_xyz_hinges(a1, a0)[1] - np.deg2rad(150.0)) < 1e-9
+    np.testing.assert_allclose(rot.continuous_xyz_hinges(np.stack([a0, a1])), np.stack([a0, a1]), atol=1e-12)

@@ -7,7 +7,9 @@ from hoijax.data.smplx_params import arrays_to_params, load_smplx_params, params
 
 def _random_clip(T=7, seed=0):
     rng = np.random.default_rng(seed)
-    dof = rng.uniform(-1.2, 1.2, (T, 153))  # |y hinge| < pi/2 keeps the decomposition unique
+    # a smooth motion (hinges drift <= 0.1 rad a frame, |y hinge| <= 1.46 < pi/2): the loader keeps each
+    # frame on the triple that continues the one before, here the |b| <= pi/2 one throughout
+    dof = rng.uniform(-1.0, 1.0, (1, 153)) + rng.uniform(-0.1, 0.1, (1, 153)) * np.arange(T)[:, None]
     q = rng.normal(size=(T, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q *= np.sign(q[:, :1])
@@ -40,3 +42,14 @@ def test_smplx_axes_hand_computed():
     np.testing.assert_allclose(R @ np.array([1.0, 0, 0]), [0, 0, 1], atol=1e-6)
     p = arrays_to_params(a["root_pos"], a["root_quat"], a["dof"])
     np.testing.assert_allclose(p["poses"], poses, atol=1e-6)
+
+
+def test_smplx_knee_flexion_past_90_degrees_stays_on_one_hinge_branch():
+    from hoijax.body import names
+
+    flex = np.linspace(0.0, 2.5, 11)  # rad; passes 90 deg at frame 7
+    poses = np.zeros((11, 165))
+    poses[:, 3 * 4 + 0] = flex  # left_knee about SMPL-X's x = our y
+    a = params_to_arrays(poses, np.zeros((11, 3)), np.zeros(10))
+    k = names.JOINT_BODIES.index("L_Knee")
+    np.testing.assert_allclose(a["dof"][:, 3 * k:3 * k + 3], np.stack([0 * flex, flex, 0 * flex], -1), atol=1e-6)

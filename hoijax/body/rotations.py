@@ -103,6 +103,17 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+# a hinge triple may change branch only while its y hinge is within 45 deg of gimbal lock (|b| = 90 deg)
+BRANCH_SWITCH_SIN = float(np.sin(np.deg2rad(45.0)))
+
+
+def _xyz_candidates(angles, ref):
+    """The two XYZ triples of the rotation `angles` (..., 3), each angle within pi of `ref`: (2, ..., 3)."""
+    xp = _xp(angles, ref)
+    flip = xp.stack([angles[..., 0] + np.pi, np.pi - angles[..., 1], angles[..., 2] + np.pi], -1)
+    return ref + _wrap(xp.stack([angles, flip]) - ref)
+
+
 def nearest_xyz_hinges(angles, ref):
     """Of the XYZ triples of the rotation `angles` (..., 3), the one nearest `ref` (each angle within pi of it).
 
@@ -110,33 +121,48 @@ def nearest_xyz_hinges(angles, ref):
     `mat_to_xyz_hinges` returns the one with |b| <= pi/2.
     """
     xp = _xp(angles, ref)
-    flip = xp.stack([angles[..., 0] + np.pi, np.pi - angles[..., 1], angles[..., 2] + np.pi], -1)
-    cand = ref + _wrap(xp.stack([angles, flip]) - ref)  # (2, ..., 3)
-    far = ((cand[1] - ref) ** 2).sum(-1) < ((cand[0] - ref) ** 2).sum(-1)
-    return xp.where(far[..., None], cand[1], cand[0])
+    cand = _xyz_candidates(angles, ref)
+    d = ((cand - ref) ** 2).sum(-1)
+    return xp.where((d[1] < d[0])[..., None], cand[1], cand[0])
+
+
+def _continue_xyz_hinges(angles, prev):
+    """The triple of `angles` that continues `prev`: the nearest one near gimbal lock, else prev's branch."""
+    xp = _xp(angles, prev)
+    cand = _xyz_candidates(angles, prev)
+    d = ((cand - prev) ** 2).sum(-1)
+    second_on_prev_branch = xp.cos(cand[1][..., 1]) * xp.cos(prev[..., 1]) > 0
+    near_lock = xp.abs(xp.sin(angles[..., 1])) >= BRANCH_SWITCH_SIN  # the same for both triples
+    take_second = xp.where(near_lock, d[1] < d[0], second_on_prev_branch)
+    return xp.where(take_second[..., None], cand[1], cand[0])
 
 
 def continuous_xyz_hinges(angles, start=None):
-    """(T, ..., 3) XYZ hinge triples -> the same rotations, each frame on the branch nearest the frame before.
+    """(T, ..., 3) XYZ hinge triples -> the same rotations, each frame continuing the frame before.
 
     A joint bending past 90 deg about y otherwise jumps by pi in x and z from one frame to the next
-    (`mat_to_xyz_hinges` keeps |b| <= pi/2), and PD targets must not. Frame 0 takes the triple nearest
-    `start` (default: frame 0 as given). Angles come back wrapped to [-pi, pi), the joints' +-180 deg
-    range, so a hinge crossing 180 deg still wraps by 2 pi.
+    (`mat_to_xyz_hinges` keeps |b| <= pi/2), and PD targets must not. A triple changes branch only
+    where the nearer one says so while |b| is within 45 deg of 90 deg, so a large step far from gimbal
+    lock (noise, a low frame rate) does not move a clip onto the other branch. Frame 0 takes the triple
+    nearest `start` (default: frame 0 as given). Angles come back wrapped to [-pi, pi), the joints'
+    +-180 deg range, so a hinge crossing 180 deg still wraps by 2 pi.
     """
     xp = _xp(angles)
-    prev = angles[0] if start is None else start
+    first = angles[0] if start is None else nearest_xyz_hinges(angles[0], start)
     if xp is np:
         out = np.empty_like(angles)
-        for t in range(angles.shape[0]):
-            out[t] = prev = nearest_xyz_hinges(angles[t], prev)
+        out[0] = prev = first
+        for t in range(1, angles.shape[0]):
+            out[t] = prev = _continue_xyz_hinges(angles[t], prev)
         return _wrap(out)
 
     def step(prev, a):
-        near = nearest_xyz_hinges(a, prev)
-        return near, near
+        nxt = _continue_xyz_hinges(a, prev)
+        return nxt, nxt
 
-    return _wrap(jax.lax.scan(step, jnp.asarray(prev, angles.dtype), angles)[1])
+    first = jnp.asarray(first, angles.dtype)
+    rest = jax.lax.scan(step, first, angles[1:])[1]
+    return _wrap(jnp.concatenate([first[None], rest], 0))
 
 
 def mat_to_quat(R):

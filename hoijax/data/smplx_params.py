@@ -57,7 +57,7 @@ def params_to_arrays(poses: np.ndarray, trans: np.ndarray, betas: np.ndarray) ->
         raise ValueError(f"SMPL-X poses must be (T, 165) or (T, 156), got {poses.shape}")
     R_go = _aa_to_mat(body[:, 0])
     local = P @ _aa_to_mat(np.concatenate([body[:, 1:], hands], 1)) @ P.T  # (T, 51, 3, 3)
-    hinge = np.asarray(rot.mat_to_xyz_hinges(np.asarray(local)))
+    hinge = rot.continuous_xyz_hinges(rot.mat_to_xyz_hinges(np.asarray(local)))  # one branch across frames
     order = list(SMPLX_BODY_ORDER[1:]) + list(SMPLX_HAND_ORDER)
     dof = np.zeros((T, 51, 3))
     for k, b in enumerate(order):
