@@ -79,8 +79,8 @@ def resample(clip: MotionClip, fps: float) -> MotionClip:
 
     Joints are interpolated as rotations, not as hinge angles: near the XYZ hinges' gimbal lock the
     decomposition jumps between branches (a, b, c) and (a + pi, pi - b, c + pi) from one frame to the
-    next, and a lerp across that jump gives a pose neither frame has. The hinges then stay on the
-    branch nearest the frame before (`continuous_xyz_hinges`), starting from the clip's first frame.
+    next, and a lerp across that jump gives a pose neither frame has. The hinges then continue from
+    frame to frame (`continuous_xyz_hinges`), starting on the clip's own first-frame triple.
     """
     T = clip.num_frames
     n = int(np.floor(clip.duration * fps + 1e-6)) + 1
