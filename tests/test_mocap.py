@@ -64,12 +64,19 @@ def test_deepmimic_run_retargets_onto_our_body(body, data_root):
     c = load_deepmimic("run", off, geoms, cycles=3)
     assert c.fps == 30.0 and c.dof.shape == (c.num_frames, 153)
     rep = retarget.quality_report(c, off, geoms)
-    assert rep["root_flips"] == 0 and rep["dof_outside_range_frac"] == 0.0
+    assert rep["root_flips"] == 0 and rep["dof_outside_range_frac"] == 0.0 and rep["hinge_jumps"] == 0
     assert rep["stance_sole_within_2cm_pct"] >= 80.0
     travelled = float(c.root_pos[-1, 0] - c.root_pos[0, 0])
     assert 6.5 < travelled < 9.5  # 3 cycles of about 2.85 m scaled to our legs, running along +x
     fingers = np.asarray(c.dof)[:, list(names.FINGER_DOF)]
     np.testing.assert_allclose(fingers, np.broadcast_to(retarget.relaxed_hand_dof(), fingers.shape), atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["crawl", "roll"])
+def test_deepmimic_knees_past_90_degrees_keep_one_hinge_branch(name, body, data_root):
+    # both bend knees and hips past 90 deg; before hinge continuity they had 4 and 9 frames of such jumps
+    off, geoms = body
+    assert retarget.quality_report(load_deepmimic(name, off, geoms), off, geoms)["hinge_jumps"] == 0
 
 
 @pytest.mark.parametrize("rel", ["bandai/dataset-1_run_normal_001.bvh", "bandai2/dataset-2_run_active_001.bvh",
@@ -81,7 +88,7 @@ def test_bvh_clips_retarget_by_ik(rel, body, data_root):
     c, rep = load_bvh_clip(path, off, geoms, text=bandai_text(path), max_seconds=4)
     assert rep["ik_joint_err_mean_cm"] < 6.0  # fixed bone lengths: proportions differ per source
     q = retarget.quality_report(c, off, geoms)
-    assert q["dof_outside_range_frac"] == 0.0
+    assert q["dof_outside_range_frac"] == 0.0 and q["hinge_jumps"] == 0
     assert q["stance_sole_within_2cm_pct"] >= 60.0
     assert abs(q["stance_sole_median_cm"]) <= 2.0
 

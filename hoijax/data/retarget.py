@@ -121,7 +121,11 @@ def stance_frames(body_pos: np.ndarray, fps: float, speed: float = 0.3) -> np.nd
 
 
 def quality_report(clip, offsets, table_geoms) -> dict:
-    """Retargeting checks of a clip on our body: floor contact on stance frames, flips, ranges."""
+    """Retargeting checks of a clip on our body: floor contact on stance frames, flips, ranges.
+
+    `hinge_jumps` counts frames where some hinge steps more than 60 deg (modulo 360), e.g. a change
+    of XYZ branch away from gimbal lock.
+    """
     from hoijax.data.clip import kinematics
 
     kin = kinematics(clip, offsets)
@@ -132,12 +136,14 @@ def quality_report(clip, offsets, table_geoms) -> dict:
     rng = np.deg2rad(np.array([names.joint_range_deg(b)[a] for b in names.JOINT_BODIES for a in range(3)]))
     dof = np.asarray(clip.dof)
     outside = float(((dof < rng[:, 0] - 1e-4) | (dof > rng[:, 1] + 1e-4)).mean())
+    step = np.abs((np.diff(dof.astype(np.float64), axis=0) + np.pi) % (2 * np.pi) - np.pi)  # modulo 2 pi
+    hinge_jumps = int((step.max(-1) > np.deg2rad(60)).sum()) if len(dof) > 1 else 0  # > 60 deg per frame
     zs = z[st] if st.any() else z
     return {"clip": clip.name, "frames": clip.num_frames, "stance_frames": int(st.sum()),
             "stance_sole_median_cm": round(100 * float(np.median(zs)), 2),
             "stance_sole_within_2cm_pct": round(100 * float((np.abs(zs) <= 0.02).mean()), 1),
             "min_sole_cm": round(100 * float(z.min()), 2), "root_flips": flips,
-            "dof_outside_range_frac": outside}
+            "dof_outside_range_frac": outside, "hinge_jumps": hinge_jumps}
 
 
 def ground_align(clip, offsets, table_geoms):
