@@ -98,8 +98,8 @@ def mat_to_xyz_hinges(R):
     return xp.stack([a, b, c], axis=-1)
 
 
-def _wrap(a):
-    """Angles to [-pi, pi)."""
+def wrap_angle(a):
+    """Angles to [-pi, pi) (NumPy or JAX)."""
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -111,7 +111,7 @@ def _xyz_candidates(angles, ref):
     """The two XYZ triples of the rotation `angles` (..., 3), each angle within pi of `ref`: (2, ..., 3)."""
     xp = _xp(angles, ref)
     flip = xp.stack([angles[..., 0] + np.pi, np.pi - angles[..., 1], angles[..., 2] + np.pi], -1)
-    return ref + _wrap(xp.stack([angles, flip]) - ref)
+    return ref + wrap_angle(xp.stack([angles, flip]) - ref)
 
 
 def nearest_xyz_hinges(angles, ref):
@@ -154,7 +154,7 @@ def continuous_xyz_hinges(angles, start=None):
         out[0] = prev = first
         for t in range(1, angles.shape[0]):
             out[t] = prev = _continue_xyz_hinges(angles[t], prev)
-        return _wrap(out)
+        return wrap_angle(out)
 
     def step(prev, a):
         nxt = _continue_xyz_hinges(a, prev)
@@ -162,7 +162,7 @@ def continuous_xyz_hinges(angles, start=None):
 
     first = jnp.asarray(first, angles.dtype)
     rest = jax.lax.scan(step, first, angles[1:])[1]
-    return _wrap(jnp.concatenate([first[None], rest], 0))
+    return wrap_angle(jnp.concatenate([first[None], rest], 0))
 
 
 def mat_to_quat(R):

@@ -136,7 +136,7 @@ def quality_report(clip, offsets, table_geoms) -> dict:
     rng = np.deg2rad(np.array([names.joint_range_deg(b)[a] for b in names.JOINT_BODIES for a in range(3)]))
     dof = np.asarray(clip.dof)
     outside = float(((dof < rng[:, 0] - 1e-4) | (dof > rng[:, 1] + 1e-4)).mean())
-    step = np.abs((np.diff(dof.astype(np.float64), axis=0) + np.pi) % (2 * np.pi) - np.pi)  # modulo 2 pi
+    step = np.abs(rot.wrap_angle(np.diff(dof.astype(np.float64), axis=0)))  # modulo 2 pi
     hinge_jumps = int((step.max(-1) > np.deg2rad(60)).sum()) if len(dof) > 1 else 0  # > 60 deg per frame
     zs = z[st] if st.any() else z
     return {"clip": clip.name, "frames": clip.num_frames, "stance_frames": int(st.sum()),

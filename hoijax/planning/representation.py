@@ -74,10 +74,6 @@ def yaw_matrix(yaw):
     return jp.stack([jp.stack([c, -s, z], -1), jp.stack([s, c, z], -1), jp.stack([z, z, o], -1)], -2)
 
 
-def _wrap(a):
-    return jp.arctan2(jp.sin(a), jp.cos(a))
-
-
 def _forward_diff(x, fps):
     d = (x[1:] - x[:-1]) * fps
     return jp.concatenate([d, d[-1:]], axis=0)
@@ -93,7 +89,7 @@ def foot_contacts(body_pos, fps: float):
 def encode(root_pos, root_quat, dof, contacts, fps: float):
     """One window (T, ...) -> (T, NFEATS) features, canonical in yaw and planar position at frame 0."""
     yaw = heading(root_quat)
-    yaw_rate = _wrap(_forward_diff(yaw, 1.0)) * fps
+    yaw_rate = rot.wrap_angle(_forward_diff(yaw, 1.0)) * fps
     vel_world = _forward_diff(root_pos[:, :2], fps)
     c, s = jp.cos(yaw), jp.sin(yaw)
     vx, vy = vel_world[:, 0], vel_world[:, 1]
