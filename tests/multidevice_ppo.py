@@ -22,16 +22,20 @@ def run(mesh):
     cfg = PPOConfig(num_envs=8, horizon=4, num_epochs=2, num_minibatches=2, learning_rate=1e-3, value_hidden=(16,))
     init, update = make_ppo(Reach2D(), pcfg, cfg, mesh)
     s = init(jax.random.PRNGKey(1))
+    # per-device shapes of the compiled update: a minibatch holds 16 samples, hidden layers are 16 wide
+    hlo = jax.jit(update).lower(s).compile().as_text()
+    rows = sorted({n for n in (8, 16) if f"f32[{n},16]" in hlo})
     for _ in range(3):
         s, m = update(s)
     shards = len(s.env_state.obs.sharding.device_set)
     local = lambda x: np.asarray(x.addressable_data(0))  # replicated: every process holds the whole value
     flat = np.concatenate([np.ravel(local(x)) for x in jax.tree.leaves(s.policy)])
-    return flat, float(local(m["reward"])), shards
+    return flat, float(local(m["reward"])), shards, rows
 
 
 if __name__ == "__main__":
     assert jax.device_count() == 2, jax.devices()
-    p1, r1, n1 = run(None)
-    p2, r2, n2 = run(env_mesh())
-    print(json.dumps({"max_param_diff": float(np.abs(p1 - p2).max()), "reward": [r1, r2], "shards": [n1, n2]}))
+    p1, r1, n1, rows1 = run(None)
+    p2, r2, n2, rows2 = run(env_mesh())
+    print(json.dumps({"max_param_diff": float(np.abs(p1 - p2).max()), "reward": [r1, r2], "shards": [n1, n2],
+                      "hidden_rows": [rows1, rows2]}))

@@ -28,7 +28,7 @@ from hoijax.train.ppo import agreed, env_mesh  # noqa: E402
 
 if __name__ == "__main__":
     assert jax.device_count() == 2, jax.devices()
-    params, reward, shards = run(env_mesh())
+    params, reward, shards, _ = run(env_mesh())
     stop = agreed(jax.process_index() == 0)  # process 0 says stop, process 1 does not: both must stop
     print(json.dumps({"process": jax.process_index(), "params": params[:64].tolist(), "sum": float(params.sum()),
                       "reward": reward, "shards": shards, "stop": stop}))

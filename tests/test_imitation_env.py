@@ -38,7 +38,10 @@ def test_reference_state_init_matches_the_reference(env_and_lib):
     assert s.obs.shape == (obs_size(env.cfg.obs),)
     terms = env.reward_terms(s.data, jp.zeros(63), s.info)
     assert float(terms["imitation"]) > 0.95  # pose and velocities agree with the reference
-    assert not bool(env.termination(s.data, s.info))
+    assert not bool(env.termination(s.data, s.info)) and not bool(env.truncation(s.data, s.info))
+    # the clip running out truncates the episode (PPO bootstraps through it); it is no failure
+    e = jax.jit(env.reset_at)(0, lib.duration(0), jax.random.PRNGKey(4))  # at the clip's last frame
+    assert bool(env.truncation(e.data, e.info)) and not bool(env.termination(e.data, e.info))
     # fingers rest at the relaxed hand pose; body targets start at the reference pose
     ctrl = np.asarray(s.data.ctrl)
     np.testing.assert_allclose(ctrl[env._body_act], np.asarray(ref["dof"])[env._act_dof[env._body_act]], atol=1e-6)
@@ -76,6 +79,13 @@ def test_residual_actions_start_from_the_led_reference(env_and_lib):
     # the PD-tracking baseline's action still targets the reference's next pose exactly
     np.testing.assert_allclose(np.asarray(res.pd_targets(mjx_pd_act(res, s), s.info))[body],
                                np.asarray(ref["dof"])[res._act_dof][body], atol=1e-5)
+    # the lead is clipped to max_lead (here 1 mrad: the synthetic clip's joints move at up to 0.4 rad/s)
+    tight = dataclasses.replace(cfg, action=ActionConfig(mode="residual", residual_scale=0.5, max_lead=1e-3))
+    lead = np.asarray(ImitationEnv(lib, tight, env.mj_model).pd_targets(jp.zeros(63), s.info))[body] \
+        - np.asarray(ref["dof"])[res._act_dof][body]
+    assert np.abs(lead).max() == pytest.approx(1e-3, rel=1e-3)
+    np.testing.assert_allclose(lead, np.clip(want[body] - np.asarray(ref["dof"])[res._act_dof][body], -1e-3, 1e-3),
+                               atol=1e-6)
     # the absolute mode ignores the reference: a = 0 is the middle of every hinge's range
     np.testing.assert_allclose(np.asarray(env.pd_targets(jp.zeros(63), s.info))[body],
                                np.asarray(env._act_offset)[body])

@@ -38,6 +38,68 @@ class Reach2D:
                          done=(t >= 16).astype(jp.float32))
 
 
+class Endless:
+    """Reward 1 every step from one observation; no failure, only a time limit of 4 steps (truncation)."""
+    observation_size, action_size = 2, 1
+
+    def reset(self, key):
+        return ToyStateInfo(jp.zeros((), jp.int32), jp.ones(2), jp.zeros(()), jp.zeros(()), {},
+                            {"truncated": jp.zeros((), bool)})
+
+    def step(self, s, a):
+        t = s.t + 1
+        end = t >= 4
+        return s.replace(t=t, reward=jp.ones(()), done=end.astype(jp.float32), info={"truncated": end})
+
+
+@struct.dataclass
+class ToyStateInfo:
+    t: jax.Array
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    metrics: dict
+    info: dict
+
+
+def _value_after_training(bootstrap: bool) -> float:
+    pcfg = PolicyConfig(obs_size=2, action_size=1, hidden=(4,), activation="tanh", log_std_init=-1.0)
+    cfg = PPOConfig(num_envs=8, horizon=8, num_epochs=4, num_minibatches=2, learning_rate=3e-2, gamma=0.9,
+                    value_hidden=(8,), bootstrap_truncation=bootstrap, normalizer_warmup=0)
+    init, update = make_ppo(Endless(), pcfg, cfg)
+    s = init(jax.random.PRNGKey(0))
+    for _ in range(150):
+        s, m = update(s)
+    return float(m["value"])
+
+
+def test_truncated_episodes_are_bootstrapped():
+    """The same observation every step, reward 1, episodes cut at 4 steps by a time limit: with the
+    bootstrap the value is the endless return 1 / (1 - gamma) = 10; treating the cut as terminal it would
+    be the mean 4-step return (1 + 1.9 + 2.71 + 3.44) / 4 = 2.26."""
+    assert abs(_value_after_training(True) - 10.0) < 1.5
+    assert abs(_value_after_training(False) - 2.26) < 0.5
+
+
+def test_truncation_bootstrap_and_bounds_loss_by_hand():
+    from hoijax.train.ppo import bounds_loss, truncation_bootstrap
+
+    r = truncation_bootstrap(jp.array([1.0, 1.0]), jp.array([True, False]), jp.array([5.0, jp.nan]), 0.9)
+    np.testing.assert_allclose(r, [1.0 + 0.9 * 5.0, 1.0])  # a NaN value where not truncated does not leak
+    mu = jp.array([[0.5, 1.5, -3.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(bounds_loss(mu), (0.5 ** 2 + 2.0 ** 2 + 0.0) / 2)
+
+
+def test_policy_and_value_gradients_are_clipped_each_on_their_own():
+    from hoijax.train.ppo import clip_each_by_global_norm
+
+    t = clip_each_by_global_norm(1.0)
+    g = ({"w": jp.array([30.0, 40.0])}, {"v": jp.array([0.3, 0.4])})  # norms 50 and 0.5
+    out, _ = t.update(g, t.init(g))
+    np.testing.assert_allclose(out[0]["w"], [0.6, 0.8], rtol=1e-6)  # scaled to norm 1
+    np.testing.assert_allclose(out[1]["v"], [0.3, 0.4], rtol=1e-6)  # left alone: under the bound
+
+
 def test_gae_by_hand():
     r = jp.array([[1.0], [0.0], [2.0]])
     v = jp.array([[0.5], [0.2], [0.1]])
@@ -90,6 +152,9 @@ def test_two_devices_match_one():
     assert out.returncode == 0, out.stderr[-2000:]
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["shards"] == [1, 2]  # the batch really was split
+    # hidden activations of the compiled update, per device: one device holds the rollout's 8 envs and the
+    # minibatches' 16 samples; of two devices each holds 8 samples of a minibatch (and 4 envs), none all 16
+    assert res["hidden_rows"] == [[8, 16], [8]], res["hidden_rows"]
     assert res["max_param_diff"] < 1e-5 and abs(res["reward"][0] - res["reward"][1]) < 1e-5
 
 

@@ -163,7 +163,13 @@ class HumanoidEnv:
         return {"alive": jp.ones(()), "power": -jp.mean(jp.abs(data.qfrc_actuator * data.qvel)) * 1e-4}
 
     def termination(self, data: mjx.Data, info: dict) -> jax.Array:
+        """A failure: the episode ends and its value is 0 from here."""
         return data.xpos[self.body_ids[0], 2] < self.config.min_root_height
+
+    def truncation(self, data: mjx.Data, info: dict) -> jax.Array:
+        """An end that is no failure (besides the episode length: e.g. the reference clip ran out). PPO
+        bootstraps the value through it, since nothing in the state announces it."""
+        return jp.zeros((), bool)
 
     def before_scoring(self, data: mjx.Data, info: dict) -> dict:
         """Per-step bookkeeping the reward and termination read (e.g. a contact-miss counter)."""
@@ -183,7 +189,7 @@ class HumanoidEnv:
                                                      ctrl=self.pd_targets(jp.zeros(self.action_size)))
         data = mjx.forward(self.mjx_model, data)
         info = {"rng": rng, "step": jp.zeros((), jp.int32), "contacts": body_contacts(self.contact_index, data),
-                "nan": jp.zeros((), bool)}
+                "nan": jp.zeros((), bool), "truncated": jp.zeros((), bool)}
         terms = self.reward_terms(data, jp.zeros(self.action_size), info)
         metrics = {f"reward/{k}": jp.zeros(()) for k in terms}
         return State(data, self.observation(data, info), jp.zeros(()), jp.zeros(()), metrics, info)
@@ -211,11 +217,12 @@ class HumanoidEnv:
         info = self.before_scoring(data, info)
         terms = self.reward_terms(data, action, info)
         reward = sum(terms.values())
-        done = self.termination(data, info) | bad | (info["step"] >= self.config.episode_length)
+        failed = self.termination(data, info) | bad
+        truncated = ~failed & (self.truncation(data, info) | (info["step"] >= self.config.episode_length))
         metrics = {f"reward/{k}": v for k, v in terms.items()}
-        info = self.after_scoring(data, info)
+        info = {**self.after_scoring(data, info), "truncated": truncated}
         return state.replace(data=data, obs=self.observation(data, info),
-                             reward=jp.where(bad, 0.0, reward), done=done.astype(jp.float32),
+                             reward=jp.where(bad, 0.0, reward), done=(failed | truncated).astype(jp.float32),
                              metrics=metrics, info=info)
 
 

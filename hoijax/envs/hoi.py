@@ -122,8 +122,7 @@ class HOIImitationEnv(ClipTrackingEnv):
         return {**info, "prev": self._carried(self.sim_state(data, info))}
 
     def termination(self, data, info) -> jax.Array:
-        end = self._time(info) >= self.lib.duration(info["clip"])
-        return info["hoi_done"] | end
+        return info["hoi_done"]
 
     # -- API ------------------------------------------------------------------------------------------------
     def reference_qpos_qvel(self, ref: dict):
@@ -150,7 +149,8 @@ class HOIImitationEnv(ClipTrackingEnv):
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data = mjx.forward(self.mjx_model, data)
         info |= {"contacts": body_contacts(self.contact_index, data), "nan": jp.zeros((), bool),
-                 "contact_miss": jp.zeros(2, jp.int32), "hoi_done": jp.zeros((), bool)}
+                 "truncated": jp.zeros((), bool), "contact_miss": jp.zeros(2, jp.int32),
+                 "hoi_done": jp.zeros((), bool)}
         info["prev"] = self._carried(self.sim_state(data, info))
         terms = self.reward_terms(data, jp.zeros(self.action_size), info)
         metrics = {f"reward/{k}": jp.zeros(()) for k in terms}

@@ -45,6 +45,10 @@ class ActionConfig:
     mode: str = "absolute"
     residual_scale: float = 1.0  # rad per unit action
     lead: bool = True
+    # rad: the lead is clipped to this. Near the gimbal lock of a joint's three hinges their speeds spike while
+    # the rotation itself does not (dance_a's right shoulder: 178 rad/s against 11 rad/s), and an unclipped
+    # lead would put the target 18 rad away
+    max_lead: float = 1.0
 
     def __post_init__(self):
         if self.mode not in ACTION_MODES:
@@ -79,6 +83,9 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
     def _time(self, info) -> jax.Array:
         return info["t0"] + info["step"].astype(jp.float32) * self.dt
 
+    def truncation(self, data, info) -> jax.Array:
+        return self._time(info) >= self.lib.duration(info["clip"])  # the clip ran out: no failure
+
     def reset(self, rng: jax.Array) -> State:
         """Reference state initialisation at a random (clip, time)."""
         k_start, k_next = jax.random.split(rng)
@@ -94,7 +101,8 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
     def reference_targets(self, info) -> jax.Array:
         """(nu,) PD targets of the reference's next pose, led by kd/kp times its joint velocity (ActionConfig)."""
         ref = reference_at(self.lib, info["clip"], self._time(info) + self.dt)
-        return ref["dof"][self._act_dof] + self._lead * ref["dof_vel"][self._act_dof]
+        m = self.cfg.action.max_lead
+        return ref["dof"][self._act_dof] + jp.clip(self._lead * ref["dof_vel"][self._act_dof], -m, m)
 
     def _residual_targets(self, action, info) -> tuple[jax.Array, jax.Array]:
         """(reference_targets (nu,), residual_scale * clipped action) of the residual mode."""
@@ -157,7 +165,10 @@ class ImitationEnv(ClipTrackingEnv):
     def reward_terms(self, data, action, info) -> dict[str, jax.Array]:
         p, q, v, w = self._sim_bodies(data)
         ref = reference_at(self.lib, info["clip"], self._time(info))
-        torque, qvel = data.qfrc_actuator[self._vdof], data.qvel[self._vdof]
+        # the whole PD torque, as PHC's power term takes it: the spring kp (target - q) is the actuator's, the
+        # damper -kd qdot sits on the joint (docs/HUMANOID.md), so it is in qfrc_passive
+        torque = data.qfrc_actuator[self._vdof] + data.qfrc_passive[self._vdof]
+        qvel = data.qvel[self._vdof]
         r, terms = R.full_body_reward(p, q, v, w, ref, torque, qvel, info["step"], self.cfg.reward)
         return {"imitation": r - terms["power"], "power": terms["power"]}  # the core sums these
 
@@ -165,8 +176,7 @@ class ImitationEnv(ClipTrackingEnv):
         p = self._sim_bodies(data)[0]
         ref = reference_at(self.lib, info["clip"], self._time(info))
         far = TM.full_body_termination(p, ref["body_pos"], self.cfg.termination)
-        end = self._time(info) >= self.lib.duration(info["clip"])
-        return far | end | (p[0, 2] < self.config.min_root_height)
+        return far | (p[0, 2] < self.config.min_root_height)
 
     # -- API ---------------------------------------------------------------------------------------
     def reference_qpos_qvel(self, ref: dict):
@@ -185,7 +195,8 @@ class ImitationEnv(ClipTrackingEnv):
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data = mjx.forward(self.mjx_model, data)
         info = {"rng": k_next, "step": jp.zeros((), jp.int32), "clip": clip, "t0": t0,
-                "contacts": body_contacts(self.contact_index, data), "nan": jp.zeros((), bool)}
+                "contacts": body_contacts(self.contact_index, data), "nan": jp.zeros((), bool),
+                "truncated": jp.zeros((), bool)}
         terms = self.reward_terms(data, jp.zeros(self.action_size), info)
         metrics = {f"reward/{k}": jp.zeros(()) for k in terms}
         return State(data, self.observation(data, info), jp.zeros(()), jp.zeros(()), metrics, info)

@@ -7,8 +7,11 @@ stored first state), and the whole training state must checkpoint and resume mid
 
 Settings follow rl_games as PHC/InterMimic use it where they matter: gamma 0.99, lambda 0.95, horizon 32,
 clip 0.2, Adam at 2e-5, fixed exploration std, observation normalisation (updated from each rollout; the
-first update fits it alone), large minibatches, normalised advantages, gradient clipping.
-Episode ends by time or clip end are treated as terminal.
+first update fits it alone), large minibatches, normalised advantages, the bounds loss on the action mean
+(coefficient 10, soft bound 1), gradient clipping (per network, so the value error does not shrink the policy's
+step). An episode that ends without failing (the env's `info["truncated"]`: the time limit, or the reference
+clip ran out) is bootstrapped: that step's reward becomes r + gamma V(s'), as rl_games' value bootstrap on
+time-outs does, since nothing in the observation announces the end; failures (terminations) end with value 0.
 Any env with `reset(key) -> State`, `step(State, action) -> State` (State with obs, reward, done,
 metrics) and `observation_size` / `action_size` works (a toy env tests the algorithm). An env that holds
 large arrays (a motion library) exposes them as `env.data()` and `env.bind(data) -> env`: they are then
@@ -53,7 +56,9 @@ class PPOConfig:
     # the first rollout is otherwise normalised by the initial statistics (mean 0, var 1), and the first
     # gradient steps on raw observations moved the mean action by ~0.3 (KL ~1e3 at log-std -2.9, H100 run)
     normalizer_warmup: int = 1
-    max_grad_norm: float = 1.0
+    max_grad_norm: float = 1.0  # clips the policy's and the value's gradient each to this global norm
+    bounds_loss_coef: float = 10.0  # rl_games' bound loss (PHC, InterMimic): sum of relu(|mu| - 1)^2
+    bootstrap_truncation: bool = True  # r + gamma V(s') on truncated steps (module docstring)
     value_hidden: tuple[int, ...] = (1024, 512)
     reward_scale: float = 1.0
 
@@ -76,6 +81,33 @@ def _value_net(cfg: PPOConfig) -> MLP:
 
 def _log_prob(a, mu, log_std):
     return jp.sum(-0.5 * ((a - mu) / jp.exp(log_std)) ** 2 - log_std - 0.5 * jp.log(2 * jp.pi), -1)
+
+
+def clip_each_by_global_norm(max_norm: float) -> optax.GradientTransformation:
+    """Clip every element of a tuple of gradient trees (policy, value) to `max_norm` on its own."""
+    inner = optax.clip_by_global_norm(max_norm)
+
+    def update(updates, state, params=None):
+        return tuple(inner.update(u, inner.init(u))[0] for u in updates), state
+
+    return optax.GradientTransformation(lambda params: optax.EmptyState(), update)
+
+
+def bounds_loss(mu: jax.Array, soft_bound: float = 1.0) -> jax.Array:
+    """rl_games' bound loss: mean over samples of sum_j (relu(mu_j - b)^2 + relu(-b - mu_j)^2). The env clips
+    actions to [-1, 1], so a mean beyond the bound gets no signal from the reward and may drift."""
+    high, low = jp.maximum(mu - soft_bound, 0.0), jp.minimum(mu + soft_bound, 0.0)
+    return jp.mean(jp.sum(high ** 2 + low ** 2, -1))
+
+
+def truncation_bootstrap(reward, truncated, next_value, gamma: float):
+    """r + gamma V(s') where the episode was truncated (not failed), else r."""
+    return reward + gamma * jp.where(truncated, next_value, 0.0)
+
+
+def _truncated(state):
+    info = getattr(state, "info", None)
+    return info.get("truncated") if isinstance(info, dict) else None
 
 
 def gae(rewards, values, dones, last_value, gamma: float, lam: float):
@@ -119,7 +151,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         raise ValueError(f"policy sizes ({policy_cfg.obs_size}, {policy_cfg.action_size}) do not match the env's "
                          f"({env.observation_size}, {env.action_size})")
     value_net = _value_net(cfg)
-    opt = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+    opt = optax.chain(clip_each_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
     bindable = hasattr(env, "bind") and hasattr(env, "data")
     if mesh is not None and cfg.num_envs % mesh.size:
         raise ValueError(f"num_envs {cfg.num_envs} is not divisible by the {mesh.size} devices of the mesh")
@@ -131,10 +163,21 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         split = NamedSharding(mesh, PartitionSpec("envs"))
         return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split)
                             if getattr(x, "ndim", 0) and x.shape[0] == cfg.num_envs else x, tree)
+
+    def shard_rows(tree):
+        """Split every leaf's first axis (the samples of a minibatch) over the mesh (no-op without one):
+        otherwise each device would compute the whole minibatch's gradient."""
+        if mesh is None:
+            return tree
+        split = NamedSharding(mesh, PartitionSpec("envs"))
+        return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split), tree)
     data0 = env.data() if bindable else None
     batch = cfg.num_envs * cfg.horizon
     if batch % cfg.num_minibatches:
         raise ValueError(f"num_envs x horizon = {batch} is not divisible by num_minibatches {cfg.num_minibatches}")
+    if mesh is not None and (batch // cfg.num_minibatches) % mesh.size:
+        raise ValueError(f"a minibatch of {batch // cfg.num_minibatches} samples does not split over the "
+                         f"{mesh.size} devices of the mesh")
 
     def init(key) -> PPOState:
         k_pol, k_val, k_env, k_run = jax.random.split(key, 4)
@@ -161,13 +204,16 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             a, ex = apply_policy(s.policy, s.norm, obs, False, k_act, policy_cfg)
             v = value_fn(s.value, s.norm, obs)
             nxt = step(env_state, a)
+            reward = nxt.reward * cfg.reward_scale
+            truncated = _truncated(nxt) if cfg.bootstrap_truncation else None
+            if truncated is not None:  # V of the state the episode ended in, before the reset replaces it
+                reward = truncation_bootstrap(reward, truncated, value_fn(s.value, s.norm, nxt.obs), cfg.gamma)
             fresh = reset(jax.random.split(k_reset, cfg.num_envs))
             done = nxt.done > 0
             pick = lambda f, n: jp.where(done.reshape(done.shape + (1,) * (n.ndim - 1)), f, n)
             env_next = shard_envs(jax.tree.map(pick, fresh, nxt))
             out = {"obs": obs, "action": a, "log_prob": ex["log_prob"], "value": v,
-                   "reward": nxt.reward * cfg.reward_scale, "done": nxt.done,
-                   "episode_reward": nxt.reward}
+                   "reward": reward, "done": nxt.done, "episode_reward": nxt.reward}
             return (env_next, key), out
 
         (env_state, key), traj = jax.lax.scan(one, (s.env_state, s.key), None, length=cfg.horizon)
@@ -183,8 +229,10 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         v = value_fn(value, norm, mb["obs"])
         v_loss = jp.mean((v - mb["ret"]) ** 2)
         entropy = jp.mean(jp.sum(ex["log_std"] + 0.5 * jp.log(2 * jp.pi * jp.e), -1))
-        loss = -jp.mean(surrogate) + cfg.value_coef * v_loss - cfg.entropy_coef * entropy
-        return loss, {"policy_loss": -jp.mean(surrogate), "value_loss": v_loss,
+        b_loss = bounds_loss(ex["mu"])
+        loss = (-jp.mean(surrogate) + cfg.value_coef * v_loss - cfg.entropy_coef * entropy
+                + cfg.bounds_loss_coef * b_loss)
+        return loss, {"policy_loss": -jp.mean(surrogate), "value_loss": v_loss, "bounds_loss": b_loss,
                       "clip_frac": jp.mean(jp.abs(ratio - 1) > cfg.clip_eps),
                       "approx_kl": jp.mean(mb["log_prob"] - logp)}
 
@@ -204,7 +252,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
 
             def minibatch(c, idx):
                 params, opt_state = c
-                mb = jax.tree.map(lambda x: x[idx], flat)
+                mb = shard_rows(jax.tree.map(lambda x: x[idx], flat))
                 # the rollout's normaliser: the stored log-probs were computed with it
                 (_, info), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, s.norm, mb)
                 upd, opt_state = opt.update(grads, opt_state, params)
