@@ -16,9 +16,9 @@
 # before training, BENCH=env the env benchmark (VARIANTS, BATCHES, ENV_SECS each) while the experts set up.
 # A run resumes from .devcarry/resume/<run>/ (a `weights.*` checkpoint brought back by an
 # earlier session) when the device holds none of its own. Runs live in /tmp/hoijax_runs on the device
-# (outside the synced tree). Packing takes a consistent snapshot of each run's newest `weights.*` (no shard
-# newer than its index); the planner comes back as its exported float16 EMA checkpoint (7 MB; with
-# PLANNER_WEIGHTS=1 also its 28 MB resumable weights). Everything packed goes to $OUT as tar pieces of
+# (outside the synced tree). Packing takes a consistent snapshot of each run's newest `weights` checkpoint
+# (its index and the shards that index names); the planner comes back as its exported float16 EMA
+# checkpoint (7 MB; with PLANNER_WEIGHTS=1 also its 28 MB resumable weights). Everything packed goes to $OUT as tar pieces of
 # 15 MiB (a call returns at most 8 files of 16 MiB): `cat weights.tar.* | tar x` unpacks them.
 set -u
 R=${HOIJAX_RUNS:-/tmp/hoijax_runs}
@@ -48,13 +48,17 @@ launch() {  # name, then the command
   echo "launched $name (pid $!)"
 }
 
-snapshot() {  # RUN -> $R/snap/RUN: a consistent copy of its newest weights.* (retried while one is written)
-  local src=$R/$1 dst=$R/snap/$1
+snapshot() {  # RUN -> $R/snap/RUN: its newest checkpoint (the index and the shards it names; retried when a
+  # newer save removed a shard mid-copy: train/checkpoint never overwrites a shard an index names)
+  local src=$R/$1 dst=$R/snap/$1 shards
   for i in $(seq 1 "${SNAP_TRIES:-30}"); do
     rm -rf "$dst"; mkdir -p "$dst"
     [ -e "$src/weights.index.json" ] || { echo "$1: no checkpoint yet"; rm -rf "$dst"; return 1; }
-    cp -p "$src"/weights.* "$dst"/ && cp -p "$src"/config.json "$src"/log.jsonl "$dst"/ 2>/dev/null
-    [ -z "$(find "$dst" -name 'weights.*.msgpack' -newer "$dst/weights.index.json")" ] && return 0
+    cp -p "$src/weights.index.json" "$dst"/ &&
+      shards=$(python3 -c 'import json, sys; print(" ".join(json.load(open(sys.argv[1]))["shards"]))' \
+        "$dst/weights.index.json") &&
+      (cd "$src" && cp -p $shards "$dst"/) 2>/dev/null &&
+      { cp -p "$src"/config.json "$src"/log.jsonl "$dst"/ 2>/dev/null; return 0; }
     sleep 4
   done
   rm -rf "$dst"; echo "$1: no consistent checkpoint after ${SNAP_TRIES:-30} tries"; return 1

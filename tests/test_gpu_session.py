@@ -3,7 +3,6 @@
 import os
 import subprocess
 import tarfile
-import time
 from pathlib import Path
 
 SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "gpu_session.sh"
@@ -12,12 +11,12 @@ SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "gpu_session.sh"
 def _run_dir(root: Path) -> Path:
     run = root / "runs" / "expert_full"
     run.mkdir(parents=True)
-    (run / "weights.0.msgpack").write_bytes(os.urandom(40_000))
+    (run / "weights.g3-0.msgpack").write_bytes(os.urandom(40_000))
+    (run / "weights.g4-0.msgpack").write_bytes(b"the next save, not finished: its index is not written yet")
     (run / "config.json").write_text("{}")
     (run / "log.jsonl").write_text('{"update": 1}\n')
-    (run / "ppo.0.msgpack").write_bytes(b"optimizer state: not packed")
-    time.sleep(0.05)
-    (run / "weights.index.json").write_text('{"shards": 1}')  # written last, as checkpoint.save does
+    (run / "ppo.g3-0.msgpack").write_bytes(b"optimizer state: not packed")
+    (run / "weights.index.json").write_text('{"shards": ["weights.g3-0.msgpack"], "generation": 3, "meta": {}}')
     return run
 
 
@@ -44,17 +43,17 @@ def test_pack_returns_the_weights_checkpoint(tmp_path):
     r = _pack(tmp_path)
     assert r.returncode == 0, r.stderr
     got = _unpacked(tmp_path)
-    assert got["expert_full/weights.0.msgpack"] == (run / "weights.0.msgpack").read_bytes()
+    assert got["expert_full/weights.g3-0.msgpack"] == (run / "weights.g3-0.msgpack").read_bytes()
     assert {"expert_full/weights.index.json", "expert_full/config.json", "expert_full/log.jsonl"} <= set(got)
-    assert "expert_full/ppo.0.msgpack" not in got  # the optimizer state stays on the device
+    assert "expert_full/weights.g4-0.msgpack" not in got  # a shard no index names yet
+    assert "expert_full/ppo.g3-0.msgpack" not in got  # the optimizer state stays on the device
     assert (tmp_path / "out" / "logs.tgz").exists()
 
 
-def test_pack_skips_a_checkpoint_being_written(tmp_path):
-    """A shard newer than its index belongs to a checkpoint still being written: nothing is packed."""
+def test_pack_skips_a_checkpoint_whose_shard_is_gone(tmp_path):
+    """A shard the index names that is missing (a newer save removed it mid-copy) is no checkpoint."""
     run = _run_dir(tmp_path)
-    time.sleep(1.1)  # mtimes are compared at 1 s resolution or better
-    (run / "weights.0.msgpack").write_bytes(b"half of a new shard")
+    (run / "weights.g3-0.msgpack").unlink()
     r = _pack(tmp_path, SNAP_TRIES="1")
     assert r.returncode == 0, r.stderr
     assert "no consistent checkpoint" in r.stdout and _unpacked(tmp_path) == {}

@@ -238,20 +238,22 @@ def save_state(run_dir: Path, state: TrainState, norm: dict, cfg: PlannerConfig,
     """The resumable state (train/checkpoint shards, each under 16 MiB) + config.json; also `weights`, the
     same less the optimizer (half the bytes: what a GPU call brings back)."""
     state = jax.device_get(state)
-    checkpoint.save(run_dir, "state", {"state": state, "norm": norm}, {"corpus": corpus or {}})
-    checkpoint.save(run_dir, "weights", {"weights": _weights(state), "norm": norm}, {"corpus": corpus or {}})
+    meta = {"corpus": corpus or {}, "step": int(state.step)}
+    checkpoint.save(run_dir, "state", {"state": state, "norm": norm}, meta)
+    checkpoint.save(run_dir, "weights", {"weights": _weights(state), "norm": norm}, meta)
     write_bytes(Path(run_dir) / "config.json", json.dumps(config_dict(cfg), indent=1).encode())
 
 
 def restore_state(run_dir: Path, template: TrainState) -> tuple[TrainState, dict] | None:
-    """(state, normaliser) from run_dir, or None when it holds no state. A run that holds only `weights`
-    resumes with the template's (fresh) optimizer state."""
+    """(state, normaliser) from run_dir, or None when it holds no state. A run whose `weights` are newer than
+    its `state` (or that holds only `weights`) resumes with the template's (fresh) optimizer state."""
     nfeats = template.params["input_proj"]["kernel"].shape[0]
     norm0 = {"mean": np.zeros(nfeats, np.float32), "std": np.zeros(nfeats, np.float32)}
-    if checkpoint.exists(run_dir, "state"):
+    source = checkpoint.newest(run_dir, ("state", "weights"), "step")
+    if source == "state":
         tree, _ = checkpoint.restore(run_dir, "state", {"state": template, "norm": norm0})
         state = tree["state"]
-    elif checkpoint.exists(run_dir, "weights"):
+    elif source == "weights":
         tree, _ = checkpoint.restore(run_dir, "weights", {"weights": _weights(template), "norm": norm0})
         state = template.replace(**tree["weights"])
     else:

@@ -1,8 +1,11 @@
 """Resumable checkpoints of any pytree, as msgpack shards of at most `shard_bytes` each.
 
 A GPU call returns at most 8 files of 16 MiB, so a training state is written as shards
-(`<name>.<k>.msgpack`, leaves keyed by their tree path) plus `<name>.index.json`, which is written
-last and names the shards: a checkpoint exists once its index does. Every file is written atomically.
+(`<name>.g<generation>-<k>.msgpack`, leaves keyed by their tree path) plus `<name>.index.json`, which is
+written last and names the shards: a checkpoint exists once its index does. Every file is written
+atomically, and a save never overwrites a shard that an index names: it writes the next generation's
+shards, then the index, then removes the previous generation's. So a save killed half-way leaves the
+previous checkpoint whole, and a copy of the index plus the shards it names is always one checkpoint.
 """
 
 from __future__ import annotations
@@ -43,12 +46,39 @@ def save(run_dir: str | Path, name: str, tree, meta: dict | None = None,
             size = 0
         shards[-1][k] = a
         size += a.nbytes
+    old = _read_index(run_dir, name)
+    gen = int(old.get("generation", 0)) + 1 if old else 0
     files = []
     for i, sh in enumerate(shards):
-        files.append(write_bytes(run_dir / f"{name}.{i}.msgpack", serialization.msgpack_serialize(sh)))
-    index = {"shards": [f.name for f in files], "meta": meta or {}}
+        files.append(write_bytes(run_dir / f"{name}.g{gen}-{i}.msgpack", serialization.msgpack_serialize(sh)))
+    index = {"shards": [f.name for f in files], "generation": gen, "meta": meta or {}}
     files.append(write_bytes(run_dir / f"{name}.index.json", json.dumps(index, indent=1).encode()))
+    for f in set(old.get("shards", []) if old else []) - set(index["shards"]):
+        (run_dir / f).unlink(missing_ok=True)
     return files
+
+
+def _read_index(run_dir: Path, name: str) -> dict | None:
+    path = Path(run_dir) / f"{name}.index.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def meta_of(run_dir: str | Path, name: str) -> dict | None:
+    """The `meta` a checkpoint was saved with (None when there is none)."""
+    index = _read_index(Path(run_dir), name)
+    return None if index is None else index["meta"]
+
+
+def newest(run_dir: str | Path, names: tuple[str, ...], progress: str) -> str | None:
+    """Of the checkpoints `names` (most complete first, e.g. ("ppo", "weights")) that exist in run_dir, the
+    first, unless a later one is further on (a larger meta[progress]: say, weights brought back from
+    another machine into a folder that still holds an older full state). None when none exists."""
+    found = [(n, meta_of(run_dir, n)) for n in names]
+    found = [(n, m.get(progress, -1)) for n, m in found if m is not None]
+    if not found:
+        return None
+    best = max(p for _, p in found)
+    return next(n for n, p in found if p == best)
 
 
 def exists(run_dir: str | Path, name: str) -> bool:
@@ -58,7 +88,9 @@ def exists(run_dir: str | Path, name: str) -> bool:
 def restore(run_dir: str | Path, name: str, template) -> tuple[object, dict]:
     """(tree shaped like template, meta) from a checkpoint written by `save`."""
     run_dir = Path(run_dir)
-    index = json.loads((run_dir / f"{name}.index.json").read_text())
+    index = _read_index(run_dir, name)
+    if index is None:
+        raise FileNotFoundError(f"no checkpoint {name!r} in {run_dir} (no {name}.index.json)")
     flat: dict[str, np.ndarray] = {}
     for f in index["shards"]:
         flat.update(serialization.msgpack_restore((run_dir / f).read_bytes()))

@@ -136,8 +136,10 @@ def _saved(s: PPOState) -> dict:
 
 def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
     """Both checkpoints of a run: `ppo` (everything) and `weights` (no optimizer; what a GPU call brings back)."""
+    meta = {**meta, "updates": int(s.updates)}
     checkpoint.save(run_dir, "ppo", _saved(s), meta)
     checkpoint.save(run_dir, "weights", _weights(s), meta)
+
 
 
 def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRunConfig(), updates: int = 10_000,
@@ -189,11 +191,12 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     init, update = make_ppo(env, pcfg, cfg.ppo, mesh)
     writer = jax.process_index() == 0
     s = init(jax.random.PRNGKey(seed))
-    if checkpoint.exists(run_dir, "ppo"):
+    source = checkpoint.newest(run_dir, ("ppo", "weights"), "updates")
+    if source == "ppo":
         saved, _ = checkpoint.restore(run_dir, "ppo", _saved(s))
         s = s.replace(**saved)
         log(f"[expert] resumed {run_dir} at update {int(s.updates)}")
-    elif checkpoint.exists(run_dir, "weights"):  # brought back without the optimizer: Adam starts afresh
+    elif source == "weights":  # brought back without the optimizer: Adam starts afresh
         saved, _ = checkpoint.restore(run_dir, "weights", _weights(s))
         s = s.replace(**saved)
         log(f"[expert] resumed {run_dir} from weights at update {int(s.updates)} (fresh optimizer state)")
