@@ -99,15 +99,19 @@ def test_hoi_terms_hand_computed():
     v = jp.array([0, 0, 1.0])
     _, info = _hoi(_sim(object_vel=v), PREV | {"object_vel": v}, _ref_hoi(), PTS)
     assert float(info["ropv"]) == pytest.approx(np.exp(-0.1 / 3), rel=1e-5)
-    # hand contact (InterMimic): 0.5 (1 + exp(-5 n)), n = reference-touching hand bodies the sim misses
+    # hand contact (InterMimic): 0.5 (1 + exp(-5 e)) once the reference hand touches, e = the share of the
+    # hand's 16 bodies the simulation has not touching
     left = np.array([names.BODY_INDEX[b] for b in names.HAND_BODIES["L"]])
+    assert len(left) == 16
     two = jp.zeros(52, bool).at[left[[3, 6]]].set(True)
     _, info = _hoi(_sim(), PREV, _ref_hoi(body_contact=two), PTS)
-    assert float(info["rcg_hand_l"]) == pytest.approx(0.5 * (1 + np.exp(-10)), rel=1e-6)
-    assert float(info["rcg_hand_r"]) == 1.0
-    _, info = _hoi(_sim(body_contact=two.at[left[3]].set(False)), PREV, _ref_hoi(body_contact=two), PTS)
     assert float(info["rcg_hand_l"]) == pytest.approx(0.5 * (1 + np.exp(-5)), rel=1e-6)
-    # extra simulated hand contacts the reference does not mark cost nothing
+    assert float(info["rcg_hand_r"]) == 1.0  # the reference right hand touches nothing
+    _, info = _hoi(_sim(body_contact=two.at[left[3]].set(False)), PREV, _ref_hoi(body_contact=two), PTS)
+    assert float(info["rcg_hand_l"]) == pytest.approx(0.5 * (1 + np.exp(-5 * 15 / 16)), rel=1e-6)
+    five = jp.zeros(52, bool).at[left[:5]].set(True)  # graded: more touching bodies, more reward
+    _, info5 = _hoi(_sim(body_contact=five), PREV, _ref_hoi(body_contact=two), PTS)
+    assert float(info5["rcg_hand_l"]) == pytest.approx(0.5 * (1 + np.exp(-5 * 11 / 16)), rel=1e-6)
     _, info = _hoi(_sim(body_contact=jp.zeros(52, bool).at[left].set(True)), PREV, _ref_hoi(body_contact=two), PTS)
     assert float(info["rcg_hand_l"]) == 1.0
     # joint acceleration 30 rad/s^2 on every dof: exp(-2e-5 * 900), off for the first 2 steps

@@ -16,7 +16,8 @@ with the weights of its omomo_train.yaml `rewardWeights`:
 - r_interaction = exp(-5 * 0.5 sum_ij (w1_ij + w2_ij) |g_ij - g_ref_ij|^2), g_ij = key body i - surface
   point j, w = 1 / max(|g|^2, 0.01) normalised over all pairs.
 - r_contact = r_hand_L r_hand_R exp(-5 e_other) exp(-3 e_all) exp(-1e-9 (sum |F|)^2), r_hand =
-  0.5 (1 + exp(-5 e_hand)) when the reference hand touches, else 1.
+  0.5 (1 + exp(-5 e_hand)) when the reference hand touches (e_hand: the share of that hand's 16 bodies
+  not touching the object in the simulation), else 1.
 Accelerations are finite differences at the data rate (30 Hz) and are off for the first 2 steps.
 """
 
@@ -169,8 +170,9 @@ def hoi_reward(sim: dict, prev: dict, ref: dict, object_points, step=None,
     for side in "LR":
         h = np.array(_ids(names.HAND_BODIES[side]))
         ref_any = jp.any(rc[..., h] > th, -1).astype(jp.float32)
-        # InterMimic's compute_cg_reward: summed over the hand bodies the reference has touching
-        e_hand = jp.sum((rc[..., h] > th) * jp.abs(c[..., h] - rc[..., h]), -1)
+        # InterMimic's compute_cg_reward (its current form): once the reference hand touches, every body of
+        # the simulated hand is asked to; e_hand is the share of the hand's bodies that do not
+        e_hand = ref_any * jp.mean(jp.abs(c[..., h] - ref_any[..., None]), -1)
         hand_r.append(0.5 * (1.0 + jp.exp(-cfg.cg_hand * e_hand)) * ref_any + (1.0 - ref_any))
     other = np.array([i for i in range(names.NUM_BODIES)
                       if names.BODY_NAMES[i] not in names.HAND_BODIES["L"] + names.HAND_BODIES["R"]])
