@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jp
 import mujoco
 import numpy as np
+import pytest
 
 from hoijax.assets.objects import load_object
 from hoijax.assets.scene import SceneConfig, build_model
@@ -87,3 +88,14 @@ def test_nan_guard_marks_done_and_keeps_finite_state(table_env):
     np.testing.assert_array_equal(np.asarray(out.data.qpos), np.asarray(poisoned.data.qpos))
     healthy = step(s, jp.zeros(env.action_size))
     assert float(healthy.done) == 0.0 and not bool(healthy.info["nan"])
+
+
+def test_contact_forces_need_pyramidal_cones():
+    """contacts.contact_normal_forces sums pyramid edge rows: an elliptic-cone model is refused, not misread."""
+    from hoijax.envs.contacts import ContactIndex
+
+    spec = mujoco.MjSpec()
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
+    with pytest.raises(ValueError, match="pyramidal friction cones; the model's cone is mjCONE_ELLIPTIC"):
+        ContactIndex.from_model(spec.compile())

@@ -26,6 +26,9 @@ class ContactIndex:
 
     @staticmethod
     def from_model(m: mujoco.MjModel) -> ContactIndex:
+        if m.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:  # contact_normal_forces reads pyramid edge rows
+            raise ValueError(f"contact forces are read for pyramidal friction cones; the model's cone is "
+                             f"{mujoco.mjtCone(m.opt.cone).name}")
         hum = {m.body(n).id: i for i, n in enumerate(names.BODY_NAMES)}
         obj = m.body(OBJECT_BODY).id if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY) >= 0 else -99
         gb = np.array([hum.get(int(b), -2 if int(b) == obj else -1) for b in m.geom_bodyid])
