@@ -67,6 +67,25 @@ def test_window_sampler_speed_and_mask(corpus_path):
     np.testing.assert_allclose(raw[0, :60, rep.JOINT_ROT], src[0:120:2, rep.JOINT_ROT], atol=1e-4)
 
 
+def test_a_resumed_run_normalises_its_data_with_its_own_normaliser(corpus_path, tmp_path, monkeypatch):
+    """Resuming (or fine-tuning) on a rebuilt corpus: the data are normalised with the checkpoint's normaliser,
+    which its weights learnt, not with the new corpus's statistics."""
+    own = {"mean": np.full(rep.NFEATS, 0.5, np.float32), "std": np.full(rep.NFEATS, 2.0, np.float32)}
+    corpus, norm, _ = TR.load_corpus(corpus_path, fake_embed, own)
+    with np.load(corpus_path) as z:
+        raw = z["feats"].astype(np.float32)
+    np.testing.assert_allclose(np.asarray(corpus.feats), (raw - 0.5) / 2.0, atol=1e-6)
+    assert np.array_equal(norm["std"], own["std"])
+    run = tmp_path / "run"
+    TR.train(run, corpus_path, fake_embed, TINY, steps=1, log_every=1, ckpt_every=1, log=lambda *_: None)
+    saved = TR.restore_state(run, TR.init_state(TINY, jax.random.PRNGKey(0)))[1]
+    seen = []
+    real = TR.load_corpus
+    monkeypatch.setattr(TR, "load_corpus", lambda p, e, n=None: seen.append(n) or real(p, e, n))
+    TR.train(run, corpus_path, fake_embed, TINY, steps=2, log_every=1, ckpt_every=1, log=lambda *_: None)
+    np.testing.assert_array_equal(seen[0]["mean"], saved["mean"])
+
+
 def test_constrained_window_is_eq1_with_a_crossfade():
     from hoijax.planning.inpaint import J_INT_FEATURES
     T, n, blend = 20, 5, 4
@@ -216,6 +235,7 @@ def test_plan_obeys_inpainting_and_carries_the_object(tmp_path, corpus_path, pri
     assert np.abs(in_hand[n_onset:] - in_hand[n_onset]).max() < 5e-3
     np.testing.assert_allclose(p0.object_pos[:n_onset], prior.object_pos[:n_onset])
     assert bool(np.asarray(p0.hand_contact)[n_onset:].all())
+    assert p0.foot_contact.dtype == jp.bool_ and p0.foot_contact.shape == (W, 4)  # labels, not denoised values
     # a fixed key gives an identical plan; different keys differ
     again = jax.vmap(plan_fn, (None, None, None, 0))(state.ema, prior, text,
                                                      jax.random.split(jax.random.PRNGKey(0), 2))

@@ -54,7 +54,7 @@ class Plan:
     dof: jax.Array  # (W, 153)
     object_pos: jax.Array  # (W, 3)
     object_quat: jax.Array  # (W, 4)
-    foot_contact: jax.Array  # (W, 4) planned contact labels of L_Ankle, L_Toe, R_Ankle, R_Toe
+    foot_contact: jax.Array  # (W, 4) bool: planned contact labels of L_Ankle, L_Toe, R_Ankle, R_Toe
     hand_contact: jax.Array  # (W, 2) bool
     n_onset: jax.Array  # ()
 
@@ -140,6 +140,7 @@ def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConf
         feats = D.sample(x0_fn, sched, (1, W, rep.NFEATS), k_s, project, replace_prev=replace)[0] * std + mean
         yaw0 = rep.heading(prior.root_quat[0])
         root_pos, root_quat, body_dof, foot = rep.decode(feats, 30.0, prior.root_pos[0], yaw0)
+        foot = foot > 0.5  # the denoised 0/1 channels come back continuous: the plan's labels are booleans
         if not sampling.inpaint:
             dof = rep.full_dof(body_dof, prior.dof[0][np.array(names.FINGER_DOF)][None].repeat(W, 0))
             none = jp.zeros((W, 3)), jp.tile(jp.array([1.0, 0, 0, 0]), (W, 1))

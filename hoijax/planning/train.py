@@ -89,12 +89,15 @@ def normalizer(feats: np.ndarray) -> dict[str, np.ndarray]:
     return {"mean": mean.astype(np.float32), "std": np.maximum(std, 1e-2).astype(np.float32)}
 
 
-def load_corpus(path: Path, text_embed) -> tuple[Corpus, dict[str, np.ndarray], dict]:
-    """Corpus file -> device Corpus (normalised), the normaliser, and a summary for the manifest."""
+def load_corpus(path: Path, text_embed, norm: dict | None = None) -> tuple[Corpus, dict[str, np.ndarray], dict]:
+    """Corpus file -> device Corpus (normalised), the normaliser, and a summary for the manifest. `norm`: the
+    normaliser to use (a resumed or fine-tuned run keeps its own); default, the corpus's own statistics."""
     with np.load(path) as z:
         d = {k: z[k] for k in z.files}
     d["feats"] = d["feats"].astype(np.float32)
-    norm = normalizer(d["feats"])
+    if norm is None:
+        norm = normalizer(d["feats"])
+    norm = {k: np.asarray(norm[k], np.float32) for k in ("mean", "std")}
     if text_embed is None:  # a training pack carries its sentence embeddings (no text encoder needed)
         if "text_emb" not in d:
             raise ValueError(f"{path} has no text_emb: pass a text encoder or build it with pack_corpus")
@@ -309,13 +312,15 @@ def train(run_dir: Path, corpus_path: Path, text_embed, cfg: PlannerConfig = Pla
           minutes: float | None = None, seed: int = 0, log_every: int = 50, ckpt_every: int = 1000, log=print):
     """Train until `steps` total steps (or `minutes` of wall time); resumes from run_dir when it has a state."""
     run_dir = Path(run_dir)
-    corpus, norm, summary = load_corpus(corpus_path, text_embed)
     state = init_state(cfg, jax.random.PRNGKey(seed))
     restored = restore_state(run_dir, state)
+    saved_norm = None
     if restored is not None:
         state, saved_norm = restored
-        norm = {k: np.asarray(v) for k, v in saved_norm.items()}  # keep the run's own normaliser
         log(f"[planner] resumed {run_dir} at step {int(state.step)}")
+    # a resumed (or fine-tuned) run keeps its own normaliser, and its data are normalised with it too: a
+    # rebuilt corpus has other statistics, and the checkpoint's weights only fit the normaliser they learnt
+    corpus, norm, summary = load_corpus(corpus_path, text_embed, saved_norm)
     update = make_update(cfg, corpus, norm)
     run_dir.mkdir(parents=True, exist_ok=True)
     t0, last = time.perf_counter(), time.perf_counter()
