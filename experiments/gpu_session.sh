@@ -18,8 +18,9 @@
 # earlier session) when the device holds none of its own. Runs live in /tmp/hoijax_runs on the device
 # (outside the synced tree). Packing takes a consistent snapshot of each run's newest `weights` checkpoint
 # (its index and the shards that index names); the planner comes back as its exported float16 EMA
-# checkpoint (7 MB; with PLANNER_WEIGHTS=1 also its 28 MB resumable weights). Everything packed goes to $OUT as tar pieces of
-# 15 MiB (a call returns at most 8 files of 16 MiB): `cat weights.tar.* | tar x` unpacks them.
+# checkpoint (7 MB; with PLANNER_WEIGHTS=1 also its 28 MB resumable weights). Everything packed goes to
+# $OUT as tar pieces of 15 MiB (a call returns at most 8 files of 16 MiB): `cat weights.tar.* | tar x`
+# unpacks them.
 set -u
 R=${HOIJAX_RUNS:-/tmp/hoijax_runs}
 T0=$(date +%s)

@@ -141,7 +141,6 @@ def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
     checkpoint.save(run_dir, "weights", _weights(s), meta)
 
 
-
 def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRunConfig(), updates: int = 10_000,
                     minutes: float | None = None, seed: int = 0, log=print, mesh=None):
     """PPO on the full-body imitation env until `updates` total (or `minutes`); resumes from run_dir.
