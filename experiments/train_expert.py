@@ -7,6 +7,9 @@ HOI expert (InterMimic role), one object; write its clip pack where the data is,
     python experiments/train_expert.py pack-hoi --object largetable --out .devcarry/expert/hoi_largetable.npz
     python experiments/train_expert.py --expert hoi --object largetable \
         --pack .devcarry/expert/hoi_largetable.npz --run-dir runs/expert_hoi_largetable --envs 4096 --minutes 8
+CPU training (no accelerator): MuJoCo C steps the envs, the rest stays jitted JAX:
+    python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz --run-dir runs/expert_full_cpu \
+        --physics host --envs 64 --reset-pool 64 --clips deepmimic_run,deepmimic_jump --action residual
 CPU smoke: add --envs 2 --horizon 4 --updates 1 (--envs 1 for the HOI expert: on XLA:CPU, jax 0.10.2, a
 vmapped batch of two or more 153-DoF models deadlocks; the rigid-hands model does not).
 """
@@ -55,6 +58,14 @@ def main(argv=None) -> int:
     p.add_argument("--ckpt-every", type=int, default=20)
     p.add_argument("--action", choices=["absolute", "residual"], default="absolute",
                    help="PD targets: offset + scale * a (PHC/InterMimic) or the led reference + a")
+    p.add_argument("--physics", choices=["mjx", "host"], default="mjx",
+                   help="host: MuJoCo C on the CPU behind a callback (training without an accelerator)")
+    p.add_argument("--threads", type=int, default=None, help="host physics worker threads (default: all cores)")
+    p.add_argument("--reset-pool", type=int, default=0, help="start states drawn once per rollout (0: every step)")
+    p.add_argument("--epochs", type=int, default=5)
+    p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
+    p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
+    p.add_argument("--clips", default=None, help="comma-separated name parts: train on the matching clips only")
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process / multi-host runs)")
     p.add_argument("--num-processes", type=int, default=1)
     p.add_argument("--process-id", type=int, default=0)
@@ -71,13 +82,17 @@ def main(argv=None) -> int:
     from hoijax.train.expert import ExpertRunConfig, train_full_body, train_hoi
     from hoijax.train.ppo import PPOConfig
 
+    widths = lambda v: tuple(int(x) for x in v.split(","))
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
+                              num_epochs=a.epochs, reset_pool=a.reset_pool, value_hidden=widths(a.value_hidden),
                               **({"learning_rate": a.lr} if a.lr else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
-    cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action)
+    cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
+                          threads=a.threads, hidden=widths(a.hidden))
+    include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":
-        train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log)
+        train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log, include=include)
     else:
         train_hoi(a.run_dir, a.pack, a.object, cfg, updates=a.updates, minutes=a.minutes, log=log)
     return 0

@@ -69,6 +69,9 @@ def test_full_body_power_penalty():
     assert float(info["power"]) == pytest.approx(-5e-4 * 6.0 * 63, rel=1e-6)
     assert float(_full(_sim(), _sim(), tau, qd, step=3)[1]["power"]) == 0.0  # PHC: off while progress <= 3
     assert float(_full(_sim(), _sim(), tau, qd, step=4)[1]["power"]) < 0.0
+    # the sum is floored at 0 (a negative step reward would make falling early pay); the term is kept
+    big = _full(_sim(), _sim(), 100.0 * tau, qd, step=4)
+    assert float(big[0]) == 0.0 and float(big[1]["power"]) == pytest.approx(-5e-4 * 600.0 * 63, rel=1e-6)
 
 
 def _ref_hoi(**kw):

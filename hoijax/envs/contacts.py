@@ -66,9 +66,16 @@ def body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
         z = jp.zeros(idx.nbody)
         return dict(body_flags=z > 0, body_force=z, object_flags=z > 0, object_contact=jp.array(False),
                     hand_object=jp.zeros(2, bool), object_floor=jp.array(False))
-    force = contact_normal_forces(d)
-    active = (c.dist < 0.0) | (force > 1e-6)
-    gb = jp.asarray(idx.geom_body)[c.geom]  # (ncon, 2)
+    return summarise_contacts(idx, c.geom, c.dist, contact_normal_forces(d))
+
+
+def summarise_contacts(idx: ContactIndex, geom, dist, force, valid=None) -> dict[str, jax.Array]:
+    """`body_contacts` of a list of contacts: geom pairs (n, 2), distance (n,), normal force (n,), and which
+    rows are real (`valid`; padded rows of a fixed-size list are not)."""
+    active = (dist < 0.0) | (force > 1e-6)
+    if valid is not None:
+        active = active & valid
+    gb = jp.asarray(idx.geom_body)[jp.clip(geom, 0, len(idx.geom_body) - 1)]  # (n, 2)
     seg = lambda v, b: jax.ops.segment_sum(v, jp.where(b >= 0, b, idx.nbody), idx.nbody + 1)[:-1]
     flags = (seg(active.astype(jp.float32), gb[:, 0]) + seg(active.astype(jp.float32), gb[:, 1])) > 0
     bforce = seg(force * active, gb[:, 0]) + seg(force * active, gb[:, 1])

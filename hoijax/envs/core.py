@@ -8,6 +8,7 @@ they carry in `info` between steps); the core's own task is "stay upright".
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import Any
 
@@ -137,6 +138,15 @@ class HumanoidEnv:
             q0[adr:adr + 3] = np.asarray(self.config.object_pos) + [0, 0, object_floor_height(m)]
             q0[adr + 3] = 1.0
         self.init_qpos = jp.asarray(q0)
+        self.host = None  # a HostPhysics when stepped by MuJoCo C (`on_host`), else MJX
+
+    def on_host(self, threads: int | None = None):
+        """A copy of this env whose physics runs in MuJoCo C on the CPU (envs.host); the rest stays JAX."""
+        from hoijax.envs.host import HostPhysics
+
+        new = copy.copy(self)
+        new.host = HostPhysics(self.mj_model, self.n_substeps, self.contact_index, threads)
+        return new
 
     # -- sizes -----------------------------------------------------------------------------
     @property
@@ -184,11 +194,25 @@ class HumanoidEnv:
         """Normalised action -> PD targets: offset + scale * a per hinge (tasks may use the step's info)."""
         return self._act_offset + self._act_scale * jp.clip(action, -1.0, 1.0)
 
+    def forward(self, data: mjx.Data) -> tuple[mjx.Data, dict]:
+        """The quantities derived from data's state (kinematics, forces) and its contacts (body_contacts)."""
+        if self.host is not None:
+            return self.host.forward(data)
+        data = mjx.forward(self.mjx_model, data)
+        return data, body_contacts(self.contact_index, data)
+
+    def simulate(self, data: mjx.Data, ctrl: jax.Array) -> tuple[mjx.Data, dict]:
+        """One control step of physics at PD targets ctrl, and the contacts it ends with."""
+        if self.host is not None:
+            return self.host.simulate(data, ctrl)
+        data = self.physics_step(data, ctrl)
+        return data, body_contacts(self.contact_index, data)
+
     def reset(self, rng: jax.Array) -> State:
         data = mjx.make_data(self.mjx_model).replace(qpos=self.init_qpos,
                                                      ctrl=self.pd_targets(jp.zeros(self.action_size)))
-        data = mjx.forward(self.mjx_model, data)
-        info = {"rng": rng, "step": jp.zeros((), jp.int32), "contacts": body_contacts(self.contact_index, data),
+        data, contacts = self.forward(data)
+        info = {"rng": rng, "step": jp.zeros((), jp.int32), "contacts": contacts,
                 "nan": jp.zeros((), bool), "truncated": jp.zeros((), bool)}
         terms = self.reward_terms(data, jp.zeros(self.action_size), info)
         metrics = {f"reward/{k}": jp.zeros(()) for k in terms}
@@ -205,7 +229,7 @@ class HumanoidEnv:
         return data
 
     def step(self, state: State, action: jax.Array) -> State:
-        data = self.physics_step(state.data, self.pd_targets(action, state.info))
+        data, contacts = self.simulate(state.data, self.pd_targets(action, state.info))
         bad = ~(jp.isfinite(data.qpos).all() & jp.isfinite(data.qvel).all()) | (
             jp.abs(data.qvel).max() > self.config.max_qvel)
         # NaN guard: keep the last data (zeroing whatever in it is non-finite) and end the episode
@@ -213,7 +237,8 @@ class HumanoidEnv:
             lambda new, old: jp.where(bad, jp.nan_to_num(old, nan=0.0, posinf=0.0, neginf=0.0), new)
             if jp.issubdtype(new.dtype, jp.floating) else jp.where(bad, old, new), data, state.data)
         info = {**state.info, "step": state.info["step"] + 1,
-                "contacts": body_contacts(self.contact_index, data), "nan": bad}
+                "contacts": jax.tree_util.tree_map(lambda new, old: jp.where(bad, old, new), contacts,
+                                                   state.info["contacts"]), "nan": bad}
         info = self.before_scoring(data, info)
         terms = self.reward_terms(data, action, info)
         reward = sum(terms.values())

@@ -28,7 +28,6 @@ from hoijax.data.library import MotionLibrary
 from hoijax.envs import observations as O
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
-from hoijax.envs.contacts import body_contacts
 from hoijax.envs.core import EnvConfig, State, actuator_maps, humanoid_reference_qpos_qvel
 from hoijax.envs.imitation import ActionConfig, ClipTrackingEnv
 
@@ -147,8 +146,8 @@ class HOIImitationEnv(ClipTrackingEnv):
         qpos, qvel = self.reference_qpos_qvel(ref)
         ctrl = ref["dof"][self._act_dof]
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
-        data = mjx.forward(self.mjx_model, data)
-        info |= {"contacts": body_contacts(self.contact_index, data), "nan": jp.zeros((), bool),
+        data, contacts = self.forward(data)
+        info |= {"contacts": contacts, "nan": jp.zeros((), bool),
                  "truncated": jp.zeros((), bool), "contact_miss": jp.zeros(2, jp.int32),
                  "hoi_done": jp.zeros((), bool)}
         info["prev"] = self._carried(self.sim_state(data, info))

@@ -24,7 +24,6 @@ from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.envs import observations as O
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
-from hoijax.envs.contacts import body_contacts
 from hoijax.envs.core import EnvConfig, HumanoidEnv, State, actuator_maps, humanoid_reference_qpos_qvel
 
 ACTION_MODES = ("absolute", "residual")
@@ -193,9 +192,9 @@ class ImitationEnv(ClipTrackingEnv):
         qpos, qvel = self.reference_qpos_qvel(ref)
         ctrl = self._ctrl_base.at[self._body_act].set(ref["dof"][self._act_dof][self._body_act])
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
-        data = mjx.forward(self.mjx_model, data)
+        data, contacts = self.forward(data)
         info = {"rng": k_next, "step": jp.zeros((), jp.int32), "clip": clip, "t0": t0,
-                "contacts": body_contacts(self.contact_index, data), "nan": jp.zeros((), bool),
+                "contacts": contacts, "nan": jp.zeros((), bool),
                 "truncated": jp.zeros((), bool)}
         terms = self.reward_terms(data, jp.zeros(self.action_size), info)
         metrics = {f"reward/{k}": jp.zeros(()) for k in terms}

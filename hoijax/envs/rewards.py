@@ -4,7 +4,7 @@ Full-body (PHC, `compute_imitation_reward` + the power reward of `HumanoidIm._co
     r = 0.5 exp(-100 e_p) + 0.3 exp(-10 e_r) + 0.1 exp(-0.1 e_v) + 0.1 exp(-0.1 e_w) - c_P sum_dof |tau qdot|
 with e_p, e_v, e_w the mean over bodies *and* xyz components of the squared world-frame error, e_r the mean
 over bodies of the squared rotation angle, c_P = 5e-4 (PHC's power_coefficient default), the power term
-off for the first 3 steps as in PHC.
+off for the first 3 steps as in PHC, and the sum floored at 0 (FullBodyRewardConfig.nonnegative: ours).
 
 HOI (InterMimic, `InterMimic._compute_reward`), multiplicative r = r_body r_object r_interaction r_contact
 with the weights of its omomo_train.yaml `rewardWeights`:
@@ -59,6 +59,11 @@ class FullBodyRewardConfig:
     k_ang_vel: float = 0.1
     power_coefficient: float = 5e-4  # PHC env_im: power_reward True, power_coefficient 0.0005
     power_delay: int = 3  # steps: PHC zeroes the power term while progress <= 3
+    # the step's reward is floored at 0 (legged_gym's only_positive_rewards): with failure terminations a
+    # negative reward makes ending the episode early pay. Measured (MuJoCo C, DeepMimic run and jump, PD
+    # tracking of the reference from RSI): the power term reaches -0.7 to -1.0 per step as the body falls,
+    # more than the imitation terms (0.2-0.6), so an untrained policy is paid for falling fast.
+    nonnegative: bool = True
 
 
 def full_body_reward(body_pos, body_quat, body_vel, body_angvel, ref: dict, joint_torque, joint_vel, step=None,
@@ -76,6 +81,8 @@ def full_body_reward(body_pos, body_quat, body_vel, body_angvel, ref: dict, join
     on = 1.0 if step is None else (jp.asarray(step) > cfg.power_delay).astype(power.dtype)
     r_power = -cfg.power_coefficient * power * on
     reward = cfg.w_pos * r_pos + cfg.w_rot * r_rot + cfg.w_vel * r_vel + cfg.w_ang_vel * r_ang + r_power
+    if cfg.nonnegative:
+        reward = jp.maximum(reward, 0.0)
     return reward, {"pos": r_pos, "rot": r_rot, "vel": r_vel, "ang_vel": r_ang, "power": r_power}
 
 

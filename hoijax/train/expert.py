@@ -75,6 +75,8 @@ class ExpertRunConfig:
     ppo: PPOConfig = PPOConfig()
     hidden: tuple[int, ...] = (1024, 1024, 512)
     ckpt_every: int = 20  # PPO updates
+    physics: str = "mjx"  # "mjx", or "host": MuJoCo C on the CPU behind a callback (envs.host; no accelerator)
+    threads: int | None = None  # host physics: worker threads (default: all cores)
 
 
 def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute"):
@@ -142,14 +144,20 @@ def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
 
 
 def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRunConfig(), updates: int = 10_000,
-                    minutes: float | None = None, seed: int = 0, log=print, mesh=None):
+                    minutes: float | None = None, seed: int = 0, log=print, mesh=None,
+                    include: tuple[str, ...] | None = None):
     """PPO on the full-body imitation env until `updates` total (or `minutes`); resumes from run_dir.
+    `include`: keep only the clips whose name contains one of these strings (e.g. a CPU run on a few clips).
     With more than one device (local or across jax.distributed processes) the env batch is split over
     all of them (`ppo.env_mesh`); only process 0 writes checkpoints and logs."""
     from hoijax.body.skeleton import fitted_skeleton
 
     t_build = time.perf_counter()
     clips = clips_from_corpus(corpus)
+    if include:
+        clips = [c for c in clips if any(w in c.name for w in include)]
+        if not clips:
+            raise ValueError(f"no training clip of {corpus} matches {list(include)}")
     env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
                         t_build)
@@ -178,6 +186,9 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     """The PPO loop shared by both experts: resume, update, log every update, checkpoint every ckpt_every."""
     from hoijax.experts.policy import PolicyConfig
 
+    if cfg.physics not in ("mjx", "host"):
+        raise ValueError(f"unknown physics {cfg.physics!r}; expected mjx or host")
+    env = env.on_host(cfg.threads) if cfg.physics == "host" else env
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_build = time.perf_counter() if t_build is None else t_build

@@ -61,6 +61,10 @@ class PPOConfig:
     bootstrap_truncation: bool = True  # r + gamma V(s') on truncated steps (module docstring)
     value_hidden: tuple[int, ...] = (1024, 512)
     reward_scale: float = 1.0
+    # envs that end take a fresh start state from a pool of this many, drawn once per rollout (0: a fresh
+    # reset of every env at every step, of which only the ended ones are kept). A reset costs a physics
+    # forward; with done fractions of a few percent the pool does ~horizon x fewer of them.
+    reset_pool: int = 0
 
 
 @struct.dataclass
@@ -196,6 +200,16 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
 
     def rollout(s: PPOState, e):
         reset, step = jax.vmap(e.reset), jax.vmap(e.step)
+        key, pool = s.key, None
+        if cfg.reset_pool:
+            key, k_pool = jax.random.split(key)
+            pool = reset(jax.random.split(k_pool, cfg.reset_pool))
+
+        def fresh_states(k):
+            if pool is None:
+                return reset(jax.random.split(k, cfg.num_envs))
+            pick = jax.random.randint(k, (cfg.num_envs,), 0, cfg.reset_pool)
+            return jax.tree.map(lambda x: x[pick], pool)
 
         def one(carry, _):
             env_state, key = carry
@@ -208,7 +222,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             truncated = _truncated(nxt) if cfg.bootstrap_truncation else None
             if truncated is not None:  # V of the state the episode ended in, before the reset replaces it
                 reward = truncation_bootstrap(reward, truncated, value_fn(s.value, s.norm, nxt.obs), cfg.gamma)
-            fresh = reset(jax.random.split(k_reset, cfg.num_envs))
+            fresh = fresh_states(k_reset)
             done = nxt.done > 0
             pick = lambda f, n: jp.where(done.reshape(done.shape + (1,) * (n.ndim - 1)), f, n)
             env_next = shard_envs(jax.tree.map(pick, fresh, nxt))
@@ -216,7 +230,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
                    "reward": reward, "done": nxt.done, "episode_reward": nxt.reward}
             return (env_next, key), out
 
-        (env_state, key), traj = jax.lax.scan(one, (s.env_state, s.key), None, length=cfg.horizon)
+        (env_state, key), traj = jax.lax.scan(one, (s.env_state, key), None, length=cfg.horizon)
         return env_state, key, traj
 
     def loss_fn(params, norm, mb):
