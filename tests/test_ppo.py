@@ -210,3 +210,17 @@ def test_first_update_fits_only_the_normalizer():
     assert float(s1.norm.count) == 1 + 8 * 4 and not np.allclose(s1.norm.mean, 0)  # the statistics were fitted
     s2, _ = update(s1)
     assert not same(s2.policy, s1.policy) and not same(s2.value, s1.value)
+
+
+def test_reset_pool_draws_start_states_from_one_batch_per_rollout():
+    """With `reset_pool` k, every episode that starts within a rollout starts from one of k states drawn
+    at its beginning (Reach2D's goals are random per reset); without it each reset is fresh."""
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh")
+    goals = {}
+    for pool in (0, 2):
+        cfg = PPOConfig(num_envs=16, horizon=40, num_epochs=1, num_minibatches=1, value_hidden=(8,),
+                        reset_pool=pool, normalizer_warmup=0)
+        init, update = make_ppo(Reach2D(), pcfg, cfg)
+        s, _ = update(init(jax.random.PRNGKey(0)))  # episodes of 16 steps: every env restarts twice
+        goals[pool] = np.unique(np.round(np.asarray(s.env_state.goal), 5), axis=0)
+    assert len(goals[2]) <= 2 and len(goals[0]) == 16
