@@ -7,7 +7,7 @@ OBJ ?= largetable
 export HOIJAX_DATA ?= $(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external)
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test lint bench gpu-wheels gpu-carry describe fit-skeleton render data plan planner-pack
+.PHONY: setup test lint bench gpu-wheels gpu-carry describe fit-skeleton render data plan planner-pack expert-cpu
 # XLA:CPU's multi-threaded Eigen pool deadlocks on vmapped MJX steps on 2-core machines (jax 0.10.2)
 export XLA_FLAGS ?= --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1
 CLIP ?= deepmimic_jump
@@ -54,6 +54,21 @@ plan: setup
 # Build the planner's training corpus (all sources under HOIJAX_DATA) and its pack for a GPU run
 planner-pack: setup
 	$(BIN)/python experiments/train_planner.py pack --out .devcarry/planner/corpus.npz
+
+# Train (or resume) the full-body expert on this machine's CPUs: MuJoCo C physics behind a callback
+# (envs/host.py), the rest jitted JAX (multi-threaded XLA: no MJX step to deadlock). docs/EXPERTS.md.
+EXPERT_RUN ?= runs/expert_full_cpu
+EXPERT_CLIPS ?= deepmimic_run,deepmimic_jump
+MINUTES ?= 60
+.devcarry/planner/corpus.npz:
+	$(MAKE) planner-pack
+expert-cpu: setup .devcarry/planner/corpus.npz
+	@# a fresh run dir resumes from the weights an earlier session kept in .devcarry/resume/
+	@if [ ! -e $(EXPERT_RUN)/weights.index.json ] && [ -e .devcarry/resume/$(notdir $(EXPERT_RUN))/weights.index.json ]; \
+	  then mkdir -p $(EXPERT_RUN) && cp .devcarry/resume/$(notdir $(EXPERT_RUN))/* $(EXPERT_RUN)/; fi
+	XLA_FLAGS= $(BIN)/python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
+	  --run-dir $(EXPERT_RUN) --physics host --envs 64 --reset-pool 64 --clips $(EXPERT_CLIPS) \
+	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr 1e-5 --minutes $(MINUTES)
 
 fit-skeleton: setup
 	$(BIN)/python experiments/fit_skeleton.py

@@ -10,6 +10,9 @@ HOI expert (InterMimic role), one object; write its clip pack where the data is,
 CPU training (no accelerator): MuJoCo C steps the envs, the rest stays jitted JAX:
     python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz --run-dir runs/expert_full_cpu \
         --physics host --envs 64 --reset-pool 64 --clips deepmimic_run,deepmimic_jump --action residual
+Ship a run (policy, manifest, learning curve; --metrics: eval-expert --json output to record):
+    python experiments/train_expert.py export --run-dir runs/expert_full_cpu \
+        --out data/checkpoints/expert_full_body_cpu --card "2-core CPU, MuJoCo C" --metrics eval.json
 CPU smoke: add --envs 2 --horizon 4 --updates 1 (--envs 1 for the HOI expert: on XLA:CPU, jax 0.10.2, a
 vmapped batch of two or more 153-DoF models deadlocks; the rigid-hands model does not).
 """
@@ -37,10 +40,28 @@ def _pack_hoi(argv) -> int:
     return 0
 
 
+def _export(argv) -> int:
+    p = argparse.ArgumentParser(prog="train_expert.py export")
+    p.add_argument("--run-dir", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help="e.g. data/checkpoints/expert_full_body")
+    p.add_argument("--card", required=True, help="the machine that trained it, e.g. '2-core CPU (MuJoCo C)'")
+    p.add_argument("--metrics", type=Path, default=None, help="a JSON file of eval-expert results to record")
+    a = p.parse_args(argv)
+    import json
+
+    from hoijax.experts.shipped import export_expert
+
+    metrics = json.loads(a.metrics.read_text()) if a.metrics else None
+    print(export_expert(a.run_dir, a.out, a.card, metrics))
+    return 0
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "pack-hoi":
         return _pack_hoi(argv[1:])
+    if argv and argv[0] == "export":
+        return _export(argv[1:])
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--expert", choices=["full_body", "hoi"], default="full_body")
     p.add_argument("--corpus", type=Path, default=None, help="planner corpus pack (full_body)")
