@@ -15,6 +15,7 @@ mj_step, so threads run in parallel.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
@@ -38,12 +39,18 @@ class HostPhysics:
         self.threads = int(threads or os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self._datas: list[mujoco.MjData] = []
+        # XLA may run two independent callbacks of one program at once (a reset and a step): they share the pool
+        self._lock = threading.Lock()
 
     def __getstate__(self):  # copy.copy of an env copies this by reference; pickling drops the pool
         raise TypeError("HostPhysics holds MuJoCo data and threads; it is not picklable")
 
     # -- host side ---------------------------------------------------------------------------------------
     def _run(self, nstep: int, qpos, qvel, warm, time, ctrl):
+        with self._lock:
+            return self._run_locked(nstep, qpos, qvel, warm, time, ctrl)
+
+    def _run_locked(self, nstep: int, qpos, qvel, warm, time, ctrl):
         qpos, qvel, warm, time, ctrl = (np.asarray(a, np.float64) for a in (qpos, qvel, warm, time, ctrl))
         single = qpos.ndim == 1
         if single:
