@@ -3,7 +3,8 @@
 An env is unbatched (`reset(rng) -> State`, `step(state, action) -> State`); batch it with
 jax.vmap at the edge. Tasks (imitation, composer) subclass `HumanoidEnv` and override the pure
 hooks `observation`, `reward_terms` and `termination` (and `before_scoring` / `after_scoring` for state
-they carry in `info` between steps); the core's own task is "stay upright".
+they carry in `info` between steps); the core's own task is "stay upright". Physics goes through
+`forward` and `simulate`: MJX, or MuJoCo C on the CPU for an env made by `on_host` (envs/host.py).
 """
 
 from __future__ import annotations
