@@ -42,7 +42,7 @@ class HostPhysics:
         # XLA may run two independent callbacks of one program at once (a reset and a step): they share the pool
         self._lock = threading.Lock()
 
-    def __getstate__(self):  # copy.copy of an env copies this by reference; pickling drops the pool
+    def __getstate__(self):  # copy.copy of an env shares this object; pickling it is refused
         raise TypeError("HostPhysics holds MuJoCo data and threads; it is not picklable")
 
     # -- host side ---------------------------------------------------------------------------------------
