@@ -83,6 +83,8 @@ def main(argv=None) -> int:
                    help="host: MuJoCo C on the CPU behind a callback (training without an accelerator)")
     p.add_argument("--threads", type=int, default=None, help="host physics worker threads (default: all cores)")
     p.add_argument("--reset-pool", type=int, default=0, help="start states drawn once per rollout (0: every step)")
+    p.add_argument("--kl-threshold", type=float, default=None,
+                   help="rl_games' KL-adaptive learning rate around this KL (default: the constant --lr)")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
@@ -106,6 +108,7 @@ def main(argv=None) -> int:
     widths = lambda v: tuple(int(x) for x in v.split(","))
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
                               num_epochs=a.epochs, reset_pool=a.reset_pool, value_hidden=widths(a.value_hidden),
+                              kl_threshold=a.kl_threshold,
                               **({"learning_rate": a.lr} if a.lr else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,

@@ -5,10 +5,11 @@ import dataclasses
 import jax
 import jax.numpy as jp
 import numpy as np
+import pytest
 from flax import struct
 
 from hoijax.experts.policy import PolicyConfig
-from hoijax.train.ppo import PPOConfig, gae, make_ppo
+from hoijax.train.ppo import PPOConfig, adaptive_learning_rate, gae, gaussian_kl, make_ppo
 
 
 @struct.dataclass
@@ -193,7 +194,7 @@ def test_stored_log_probs_match_the_loss_when_nothing_changes():
     cfg = PPOConfig(num_envs=8, horizon=4, num_epochs=2, num_minibatches=2, learning_rate=0.0, value_hidden=(8,))
     init, update = make_ppo(env, pcfg, cfg)
     s, m = update(init(jax.random.PRNGKey(2)))
-    assert abs(float(m["approx_kl"])) < 1e-5 and float(m["clip_frac"]) == 0.0
+    assert abs(float(m["approx_kl"])) < 1e-5 and float(m["clip_frac"]) == 0.0 and abs(float(m["kl"])) < 1e-6
 
 
 def test_first_update_fits_only_the_normalizer():
@@ -224,3 +225,59 @@ def test_reset_pool_draws_start_states_from_one_batch_per_rollout():
         s, _ = update(init(jax.random.PRNGKey(0)))  # episodes of 16 steps: every env restarts twice
         goals[pool] = np.unique(np.round(np.asarray(s.env_state.goal), 5), axis=0)
     assert len(goals[2]) <= 2 and len(goals[0]) == 16
+
+
+def test_gaussian_kl_and_the_adaptive_rate_by_hand():
+    """KL of diagonal Gaussians against closed forms; rl_games' adaptive rule at its three branches and bounds."""
+    z = jp.zeros(2)
+    # equal std 0.5, mean shifted by 0.1 on one axis: 0.1^2 / (2 * 0.25) = 0.02
+    assert abs(float(gaussian_kl(z, jp.log(0.5) + z, jp.array([0.1, 0.0]), jp.log(0.5) + z)) - 0.02) < 1e-6
+    # N(0, 1) || N(0, 2) per axis: log 2 + 1 / 8 - 1 / 2
+    assert abs(float(gaussian_kl(z[:1], z[:1], z[:1], jp.log(2.0) + z[:1])) - (np.log(2) - 0.375)) < 1e-6
+    rule = lambda lr, kl: float(adaptive_learning_rate(jp.float32(lr), jp.float32(kl), 0.01, (1e-6, 1e-3)))
+    np.testing.assert_allclose([rule(1e-4, 0.05), rule(1e-4, 0.001), rule(1e-4, 0.01), rule(1e-4, 0.02)],
+                               [1e-4 / 1.5, 1.5e-4, 1e-4, 1e-4], rtol=1e-6)
+    np.testing.assert_allclose([rule(9e-4, 0.0), rule(1.2e-6, 1.0)], [1e-3, 1e-6], rtol=1e-6)
+
+
+def test_adaptive_rate_follows_the_kl_of_each_minibatch():
+    """kl_threshold set: a tiny rate (KL ~ 0) grows by 1.5 at each of the 8 minibatch steps of an update,
+    a huge one (KL >> threshold) shrinks; the rate is reported, and a bad start rate is refused."""
+    env = Reach2D()
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
+    rates = {}
+    for lr in (1e-6, 1.0):
+        cfg = PPOConfig(num_envs=8, horizon=8, num_epochs=2, num_minibatches=4, learning_rate=lr,
+                        value_hidden=(8,), normalizer_warmup=0, kl_threshold=0.008, lr_bounds=(1e-7, 1.0))
+        init, update = make_ppo(env, pcfg, cfg)
+        _, m = update(init(jax.random.PRNGKey(0)))
+        rates[lr] = float(m["learning_rate"])
+    np.testing.assert_allclose(rates[1e-6], 1e-6 * 1.5 ** 8, rtol=1e-5)
+    assert rates[1.0] < 1.0 / 1.5
+    bad = PPOConfig(num_envs=8, horizon=8, learning_rate=1e-2, kl_threshold=0.008, lr_bounds=(1e-7, 1e-3))
+    with pytest.raises(ValueError, match="learning_rate 0.01 is outside lr_bounds"):
+        make_ppo(env, pcfg, bad)
+
+
+def test_a_constant_rate_run_resumes_under_the_adaptive_rate_from_its_weights(tmp_path):
+    """A run saved with a constant rate, resumed with kl_threshold set: the optimizer layouts differ, so the
+    policy comes back from `weights` and Adam starts afresh at the configured rate; the same layout resumes all."""
+    from hoijax.train.expert import resume_state, save_run
+    from hoijax.train.ppo import learning_rate_of
+
+    env = Reach2D()
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
+    const = PPOConfig(num_envs=8, horizon=4, num_epochs=1, num_minibatches=1, learning_rate=1e-3,
+                      value_hidden=(8,), normalizer_warmup=0)
+    init, update = make_ppo(env, pcfg, const)
+    s, _ = update(init(jax.random.PRNGKey(0)))
+    save_run(tmp_path, s, {})
+    lines = []
+    init_a, _ = make_ppo(env, pcfg, dataclasses.replace(const, learning_rate=2e-4, kl_threshold=0.01))
+    r = resume_state(tmp_path, init_a(jax.random.PRNGKey(1)), lines.append)
+    assert int(r.updates) == 1 and "resuming from the weights" in lines[0]
+    np.testing.assert_array_equal(jax.tree.leaves(r.policy)[0], jax.tree.leaves(s.policy)[0])
+    assert abs(float(learning_rate_of(r.opt_state)) - 2e-4) < 1e-9
+    same = resume_state(tmp_path, init(jax.random.PRNGKey(1)), lines.append)
+    assert "at update 1" in lines[-1] and learning_rate_of(same.opt_state) is None
+    np.testing.assert_array_equal(jax.tree.leaves(same.opt_state)[-1], jax.tree.leaves(s.opt_state)[-1])

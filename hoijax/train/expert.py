@@ -181,6 +181,24 @@ def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig 
                         log, mesh, t_build)
 
 
+def resume_state(run_dir: Path, s: PPOState, log=print) -> PPOState:
+    """`s` with the newest checkpoint of run_dir put in (unchanged if there is none): the full `ppo` state,
+    or the `weights` with a fresh optimizer when those are further on or the optimizer's layout differs."""
+    source = checkpoint.newest(run_dir, ("ppo", "weights"), "updates")
+    if source == "ppo":
+        try:
+            saved, _ = checkpoint.restore(run_dir, "ppo", _saved(s))
+            log(f"[expert] resumed {run_dir} at update {int(saved['updates'])}")
+            return s.replace(**saved)
+        except KeyError as e:  # the optimizer's layout differs (a constant rate saved, an adaptive one asked)
+            log(f"[expert] the saved optimizer state does not fit this run's ({e}); resuming from the weights")
+    if source is not None:  # weights brought back without the optimizer: Adam starts afresh
+        saved, _ = checkpoint.restore(run_dir, "weights", _weights(s))
+        log(f"[expert] resumed {run_dir} from weights at update {int(saved['updates'])} (fresh optimizer state)")
+        return s.replace(**saved)
+    return s
+
+
 def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig, kind: str, updates: int,
                  minutes: float | None, seed: int = 0, log=print, mesh=None, t_build: float | None = None):
     """The PPO loop shared by both experts: resume, update, log every update, checkpoint every ckpt_every."""
@@ -201,15 +219,7 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     init, update = make_ppo(env, pcfg, cfg.ppo, mesh)
     writer = jax.process_index() == 0
     s = init(jax.random.PRNGKey(seed))
-    source = checkpoint.newest(run_dir, ("ppo", "weights"), "updates")
-    if source == "ppo":
-        saved, _ = checkpoint.restore(run_dir, "ppo", _saved(s))
-        s = s.replace(**saved)
-        log(f"[expert] resumed {run_dir} at update {int(s.updates)}")
-    elif source == "weights":  # brought back without the optimizer: Adam starts afresh
-        saved, _ = checkpoint.restore(run_dir, "weights", _weights(s))
-        s = s.replace(**saved)
-        log(f"[expert] resumed {run_dir} from weights at update {int(s.updates)} (fresh optimizer state)")
+    s = resume_state(run_dir, s, log)
     log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
         f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),

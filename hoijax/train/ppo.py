@@ -6,7 +6,7 @@ env resets by reference-state initialisation on every episode end (a fresh clip 
 stored first state), and the whole training state must checkpoint and resume mid-run (train/checkpoint).
 
 Settings follow rl_games as PHC/InterMimic use it where they matter: gamma 0.99, lambda 0.95, horizon 32,
-clip 0.2, Adam at 2e-5, fixed exploration std, observation normalisation (updated from each rollout; the
+clip 0.2, Adam at 2e-5 (or rl_games' KL-adaptive rate, `PPOConfig.kl_threshold`), fixed exploration std, observation normalisation (updated from each rollout; the
 first update fits it alone), large minibatches, normalised advantages, the bounds loss on the action mean
 (coefficient 10, soft bound 1), gradient clipping (per network, so the value error does not shrink the policy's
 step). An episode that ends without failing (the env's `info["truncated"]`: the time limit, or the reference
@@ -65,6 +65,13 @@ class PPOConfig:
     # reset of every env at every step, of which only the ended ones are kept). A reset costs a physics
     # forward; with done fractions of a few percent the pool does ~horizon x fewer of them.
     reset_pool: int = 0
+    # rl_games' adaptive schedule (its default "legacy" form): after each minibatch the rate is divided by
+    # 1.5 when that minibatch's KL (of the Gaussians, as rl_games' policy_kl) exceeds 2 kl_threshold,
+    # multiplied by 1.5 below kl_threshold / 2, and kept within lr_bounds. None: a constant rate (PHC,
+    # InterMimic). The KL a fixed-std policy takes per update depends on the batch size as well as the rate
+    # (docs/EXPERTS.md), so no one constant fits both a 64-env CPU run and a 4096-env GPU run.
+    kl_threshold: float | None = None
+    lr_bounds: tuple[float, float] = (1e-7, 1e-3)
 
 
 @struct.dataclass
@@ -83,6 +90,12 @@ def _value_net(cfg: PPOConfig) -> MLP:
     return MLP(tuple(cfg.value_hidden), 1, "relu")
 
 
+def gaussian_kl(mu0, log_std0, mu1, log_std1):
+    """KL(N(mu0, std0) || N(mu1, std1)) of diagonal Gaussians, summed over the action's last axis."""
+    var0, var1 = jp.exp(2 * log_std0), jp.exp(2 * log_std1)
+    return jp.sum(log_std1 - log_std0 + (var0 + (mu0 - mu1) ** 2) / (2 * var1) - 0.5, -1)
+
+
 def _log_prob(a, mu, log_std):
     return jp.sum(-0.5 * ((a - mu) / jp.exp(log_std)) ** 2 - log_std - 0.5 * jp.log(2 * jp.pi), -1)
 
@@ -95,6 +108,23 @@ def clip_each_by_global_norm(max_norm: float) -> optax.GradientTransformation:
         return tuple(inner.update(u, inner.init(u))[0] for u in updates), state
 
     return optax.GradientTransformation(lambda params: optax.EmptyState(), update)
+
+
+def adaptive_learning_rate(lr, kl, threshold: float, bounds: tuple[float, float]):
+    """rl_games' AdaptiveScheduler: lr / 1.5 if kl > 2 threshold, lr x 1.5 if kl < threshold / 2, clipped."""
+    lr = jp.where(kl > 2.0 * threshold, lr / 1.5, jp.where(kl < 0.5 * threshold, lr * 1.5, lr))
+    return jp.clip(lr, bounds[0], bounds[1])
+
+
+def learning_rate_of(opt_state) -> jax.Array | None:
+    """The adaptive rate held in a PPO optimizer state (None for a constant rate)."""
+    inner = opt_state[1]
+    return inner.hyperparams["learning_rate"] if hasattr(inner, "hyperparams") else None
+
+
+def _with_learning_rate(opt_state, lr):
+    inner = opt_state[1]
+    return (opt_state[0], inner._replace(hyperparams={**inner.hyperparams, "learning_rate": lr}))
 
 
 def bounds_loss(mu: jax.Array, soft_bound: float = 1.0) -> jax.Array:
@@ -155,7 +185,13 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         raise ValueError(f"policy sizes ({policy_cfg.obs_size}, {policy_cfg.action_size}) do not match the env's "
                          f"({env.observation_size}, {env.action_size})")
     value_net = _value_net(cfg)
-    opt = optax.chain(clip_each_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+    if cfg.kl_threshold is None:  # the optimizer state keeps the layout of runs saved before the schedule
+        adam = optax.adam(cfg.learning_rate)
+    else:  # the rate lives in the optimizer state, so it is checkpointed and resumed with it
+        if not 0 < cfg.lr_bounds[0] <= cfg.learning_rate <= cfg.lr_bounds[1]:
+            raise ValueError(f"learning_rate {cfg.learning_rate} is outside lr_bounds {cfg.lr_bounds}")
+        adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    opt = optax.chain(clip_each_by_global_norm(cfg.max_grad_norm), adam)
     bindable = hasattr(env, "bind") and hasattr(env, "data")
     if mesh is not None and cfg.num_envs % mesh.size:
         raise ValueError(f"num_envs {cfg.num_envs} is not divisible by the {mesh.size} devices of the mesh")
@@ -226,14 +262,14 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             done = nxt.done > 0
             pick = lambda f, n: jp.where(done.reshape(done.shape + (1,) * (n.ndim - 1)), f, n)
             env_next = shard_envs(jax.tree.map(pick, fresh, nxt))
-            out = {"obs": obs, "action": a, "log_prob": ex["log_prob"], "value": v,
+            out = {"obs": obs, "action": a, "log_prob": ex["log_prob"], "mu": ex["mu"], "value": v,
                    "reward": reward, "done": nxt.done, "episode_reward": nxt.reward}
             return (env_next, key), out
 
         (env_state, key), traj = jax.lax.scan(one, (s.env_state, key), None, length=cfg.horizon)
         return env_state, key, traj
 
-    def loss_fn(params, norm, mb):
+    def loss_fn(params, norm, mb, old_log_std):
         policy, value = params
         _, ex = apply_policy(policy, norm, mb["obs"], True, None, policy_cfg)
         logp = _log_prob(mb["action"], ex["mu"], ex["log_std"])
@@ -248,7 +284,8 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
                 + cfg.bounds_loss_coef * b_loss)
         return loss, {"policy_loss": -jp.mean(surrogate), "value_loss": v_loss, "bounds_loss": b_loss,
                       "clip_frac": jp.mean(jp.abs(ratio - 1) > cfg.clip_eps),
-                      "approx_kl": jp.mean(mb["log_prob"] - logp)}
+                      "approx_kl": jp.mean(mb["log_prob"] - logp),
+                      "kl": jp.mean(gaussian_kl(mb["mu"], old_log_std, ex["mu"], ex["log_std"]))}
 
     @jax.jit
     def _update(s: PPOState, data):
@@ -256,7 +293,8 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         last_v = value_fn(s.value, s.norm, env_state.obs)
         adv, ret = gae(traj["reward"], traj["value"], traj["done"], last_v, cfg.gamma, cfg.gae_lambda)
         norm = update_normalizer(s.norm, traj["obs"])  # used from the next rollout on
-        flat = {k: traj[k].reshape((batch,) + traj[k].shape[2:]) for k in ("obs", "action", "log_prob")}
+        flat = {k: traj[k].reshape((batch,) + traj[k].shape[2:]) for k in ("obs", "action", "log_prob", "mu")}
+        old_log_std = apply_policy(s.policy, s.norm, flat["obs"][:1], True, None, policy_cfg)[1]["log_std"][0]
         flat["adv"] = ((adv - adv.mean()) / (adv.std() + 1e-8)).reshape(batch)
         flat["ret"] = ret.reshape(batch)
 
@@ -268,8 +306,12 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
                 params, opt_state = c
                 mb = shard_rows(jax.tree.map(lambda x: x[idx], flat))
                 # the rollout's normaliser: the stored log-probs were computed with it
-                (_, info), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, s.norm, mb)
+                (_, info), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, s.norm, mb, old_log_std)
                 upd, opt_state = opt.update(grads, opt_state, params)
+                if cfg.kl_threshold is not None:  # the rate for the next minibatch, from this one's KL
+                    lr = adaptive_learning_rate(learning_rate_of(opt_state), info["kl"], cfg.kl_threshold,
+                                                cfg.lr_bounds)
+                    opt_state = _with_learning_rate(opt_state, lr)
                 return (optax.apply_updates(params, upd), opt_state), info
 
             return jax.lax.scan(minibatch, (params, opt_state), perm)
@@ -283,6 +325,8 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         metrics = {k: jp.mean(v) for k, v in infos.items()}
         metrics.update(reward=jp.mean(traj["episode_reward"]), done_frac=jp.mean(traj["done"]),
                        value=jp.mean(traj["value"]))
+        if cfg.kl_threshold is not None:
+            metrics["learning_rate"] = learning_rate_of(opt_state)
         new = PPOState(params[0], params[1], norm, opt_state, env_state, key, s.updates + 1,
                        s.env_steps + batch)
         return new, metrics
