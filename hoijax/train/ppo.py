@@ -6,12 +6,13 @@ env resets by reference-state initialisation on every episode end (a fresh clip 
 stored first state), and the whole training state must checkpoint and resume mid-run (train/checkpoint).
 
 Settings follow rl_games as PHC/InterMimic use it where they matter: gamma 0.99, lambda 0.95, horizon 32,
-clip 0.2, Adam at 2e-5 (or rl_games' KL-adaptive rate, `PPOConfig.kl_threshold`), fixed exploration std, observation normalisation (updated from each rollout; the
-first update fits it alone), large minibatches, normalised advantages, the bounds loss on the action mean
-(coefficient 10, soft bound 1), gradient clipping (per network, so the value error does not shrink the policy's
-step). An episode that ends without failing (the env's `info["truncated"]`: the time limit, or the reference
-clip ran out) is bootstrapped: that step's reward becomes r + gamma V(s'), as rl_games' value bootstrap on
-time-outs does, since nothing in the observation announces the end; failures (terminations) end with value 0.
+clip 0.2, Adam at 2e-5 (or rl_games' KL-adaptive rate, `PPOConfig.kl_threshold`), fixed exploration std,
+observation normalisation (updated from each rollout; the first update fits it alone), large minibatches,
+normalised advantages, the bounds loss on the action mean (coefficient 10, soft bound 1), gradient clipping
+(per network, so the value error does not shrink the policy's step). An episode that ends without failing
+(the env's `info["truncated"]`: the time limit, or the reference clip ran out) is bootstrapped: that step's
+reward becomes r + gamma V(s'), as rl_games' value bootstrap on time-outs does, since nothing in the
+observation announces the end; failures (terminations) end with value 0.
 Any env with `reset(key) -> State`, `step(State, action) -> State` (State with obs, reward, done,
 metrics) and `observation_size` / `action_size` works (a toy env tests the algorithm). An env that holds
 large arrays (a motion library) exposes them as `env.data()` and `env.bind(data) -> env`: they are then
