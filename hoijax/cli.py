@@ -213,11 +213,19 @@ def _eval_expert(args) -> int:
     from hoijax.assets.humanoid import HumanoidConfig
     from hoijax.assets.scene import SceneConfig, build_model
     from hoijax.body.skeleton import fitted_skeleton
-    from hoijax.eval.imitation import HOI_RULE, PHC_RULE, ClipResult, evaluate_clip, pd_tracking, summarize
+    from hoijax.eval.imitation import (
+        HOI_RULE,
+        PHC_RULE,
+        ClipResult,
+        evaluate_clip,
+        pd_tracking,
+        start_crops,
+        summarize,
+    )
 
-    clips = _eval_clips(args)
+    clips = start_crops(_eval_clips(args), args.starts)
     offsets = fitted_skeleton().offsets
-    info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend}
+    info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend, "starts": args.starts}
     if args.expert not in ("pd", "full_body", "hoi"):
         raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
     obj = args.object or next((c.object_name for c in clips if c.object_name), None)
@@ -321,6 +329,8 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--object", default=None, help="the HOI expert's object (default: the clips')")
     ev.add_argument("--backend", default="c", choices=["c", "mjx"],
                     help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU)")
+    ev.add_argument("--starts", type=int, default=1,
+                    help="play each clip from this many evenly spaced frames (1: frame 0 only, PHC's protocol)")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)

@@ -33,7 +33,7 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     from hoijax.envs.core import standing_height
 
     h = standing_height(build_model(None)) + 0.002
-    T = 30
+    T = 45
     stand = lambda name, z: from_arrays(name, 30.0, np.stack([np.zeros(T), np.zeros(T), z], -1),  # noqa: E731
                                         np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
     pack = tmp_path / "pack.npz"
@@ -43,3 +43,8 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert [r["clip"] for r in out["per_clip"]] == ["stand"] and out["per_clip"][0]["success"]
+    # from two starts, 1 s (30 frames) before the end at the latest: frames 0 and 14
+    assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "--starts", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(r["clip"], r["frames"]) for r in out["per_clip"]] == [("stand@0", 45), ("stand@14", 31)]
+    assert out["starts"] == 2 and out["success_rate"] == 1.0

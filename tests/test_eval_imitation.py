@@ -116,3 +116,20 @@ def test_mjx_evaluation_agrees_with_mujoco_c(model):
     assert [r.success for r in got] == [r.success for r in want] == [True, False]
     assert abs(got[1].duration_s - want[1].duration_s) <= 2 / 30  # the same failure frame, give or take
     assert abs(got[0].mpjpe_mm - want[0].mpjpe_mm) < 5.0
+
+
+def test_start_crops_spaces_starts_evenly_and_keeps_a_second_to_track():
+    from hoijax.eval.imitation import start_crops
+
+    T = 91  # 3 s at 30 fps: starts in [0, 60]
+    c = from_arrays("c", 30.0, np.stack([np.arange(T), np.zeros(T), np.ones(T)], -1).astype(np.float32),
+                    np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
+    crops = start_crops([c], 4)
+    assert [k.name for k in crops] == ["c@0", "c@20", "c@40", "c@60"]
+    assert [k.num_frames for k in crops] == [91, 71, 51, 31]
+    assert [float(k.root_pos[0, 0]) for k in crops] == [0.0, 20.0, 40.0, 60.0]
+    assert start_crops([c], 1) == [c]
+    short = from_arrays("s", 30.0, np.zeros((20, 3)), np.tile([1.0, 0, 0, 0], (20, 1)), np.zeros((20, 153)))
+    assert [k.name for k in start_crops([short], 3)] == ["s@0"]  # under a second: frame 0 only
+    with pytest.raises(ValueError, match="starts must be >= 1, got 0"):
+        start_crops([c], 0)

@@ -1,6 +1,7 @@
 """Imitation metrics of a controller on clips, in MuJoCo C on the CPU (issue 5's eval-expert).
 
-Each clip is played from its first frame (reference state: pose and velocities) for its whole length;
+Each clip is played from its first frame (reference state: pose and velocities) for its whole length
+(`start_crops`: from several frames);
 the controller gives PD targets every control step. Per clip: success (the clip completes without any
 tracked body more than 0.25 m from the reference, PHC's termination), mean per-joint position error
 (MPJPE, mm, over the 22 body bodies, frames before termination) and the duration tracked (s).
@@ -21,7 +22,7 @@ import numpy as np
 
 from hoijax.body import names
 from hoijax.body import rotations as rot
-from hoijax.data.clip import MotionClip, kinematics
+from hoijax.data.clip import MotionClip, crop, kinematics
 from hoijax.envs.core import actuator_maps
 
 TRACKED = np.array([names.BODY_INDEX[b] for b in ("Pelvis", *names.BODY_JOINTS)])
@@ -254,6 +255,22 @@ def mjx_pd_act(env, s):
     else:
         a = (ref["dof"][env._act_dof] - env._act_offset) / env._act_scale
     return a[env._body_act] if env.action_size != a.shape[0] else a
+
+
+def start_crops(clips: list[MotionClip], starts: int, min_remaining_s: float = 1.0) -> list[MotionClip]:
+    """Each clip from `starts` evenly spaced frames (0 first), leaving at least `min_remaining_s` to track;
+    each crop is named "<clip>@<frame>". One start per clip is PHC's protocol (from frame 0); several
+    average over where a deterministic policy happens to fail, so checkpoints compare with less noise."""
+    if starts < 1:
+        raise ValueError(f"starts must be >= 1, got {starts}")
+    if starts == 1:
+        return list(clips)
+    out = []
+    for c in clips:
+        last = max(c.num_frames - 1 - int(round(min_remaining_s * c.fps)), 0)
+        for s in sorted({int(x) for x in np.linspace(0, last, starts).round()}):
+            out.append(dataclasses.replace(crop(c, s), name=f"{c.name}@{s}"))
+    return out
 
 
 def summarize(results: list[ClipResult]) -> dict:
