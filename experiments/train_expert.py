@@ -85,6 +85,8 @@ def main(argv=None) -> int:
     p.add_argument("--reset-pool", type=int, default=0, help="start states drawn once per rollout (0: every step)")
     p.add_argument("--kl-threshold", type=float, default=None,
                    help="rl_games' KL-adaptive learning rate around this KL (default: the constant --lr)")
+    p.add_argument("--failure-sampling", type=float, default=0.0,
+                   help="share of clip draws by per-clip failure rate (PHC's hard negative mining; 0: off)")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
@@ -112,7 +114,7 @@ def main(argv=None) -> int:
                               **({"learning_rate": a.lr} if a.lr else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
-                          threads=a.threads, hidden=widths(a.hidden))
+                          threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling)
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":

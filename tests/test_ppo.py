@@ -281,3 +281,46 @@ def test_a_constant_rate_run_resumes_under_the_adaptive_rate_from_its_weights(tm
     same = resume_state(tmp_path, init(jax.random.PRNGKey(1)), lines.append)
     assert "at update 1" in lines[-1] and learning_rate_of(same.opt_state) is None
     np.testing.assert_array_equal(jax.tree.leaves(same.opt_state)[-1], jax.tree.leaves(s.opt_state)[-1])
+
+
+class TwoClips:
+    """Clip 0 plays 4 steps and is truncated; clip 1 fails at its first step. Starts by `data['weight']`."""
+    observation_size, action_size = 2, 1
+
+    def __init__(self, weight=(0.5, 0.5)):
+        self._data = {"weight": jp.asarray(weight, jp.float32)}
+
+    def data(self):
+        return self._data
+
+    def bind(self, data):
+        new = TwoClips()
+        new._data = data
+        return new
+
+    def reset(self, key):
+        clip = jax.random.choice(key, 2, p=self._data["weight"])
+        return ToyStateInfo(jp.zeros((), jp.int32), jp.ones(2), jp.zeros(()), jp.zeros(()), {},
+                            {"clip": clip, "truncated": jp.zeros((), bool)})
+
+    def step(self, s, a):
+        t = s.t + 1
+        fail, trunc = s.info["clip"] == 1, (s.info["clip"] == 0) & (t >= 4)
+        return s.replace(t=t, done=(fail | trunc).astype(jp.float32), info={**s.info, "truncated": trunc})
+
+
+def test_clip_counts_and_new_library_weights_take_effect_without_a_new_env():
+    pcfg = PolicyConfig(obs_size=2, action_size=1, hidden=(4,), activation="tanh", log_std_init=-1.0)
+    cfg = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
+    init, update = make_ppo(TwoClips(), pcfg, cfg, num_clips=2)
+    s, m = update(init(jax.random.PRNGKey(0)))
+    steps, fails = np.asarray(m["clip_steps"]), np.asarray(m["clip_failures"])
+    assert steps.sum() == 16 * 8 and steps.min() > 0
+    assert fails[0] == 0 and fails[1] == steps[1]  # truncations are not failures; every clip-1 step fails
+    only_0 = {"weight": jp.asarray([1.0, 0.0], jp.float32)}
+    s, m = update(s, only_0)  # envs in clip 1 play one more step, then restart in clip 0
+    assert np.asarray(m["clip_steps"])[1] <= 16
+    s, m = update(s, only_0)
+    assert np.asarray(m["clip_steps"]).tolist() == [128, 0]
+    s, m = update(s)  # back to the env's own data
+    assert np.asarray(m["clip_steps"])[1] > 0

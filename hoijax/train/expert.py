@@ -27,12 +27,13 @@ from hoijax.data.clip import from_arrays
 from hoijax.data.library import MotionLibrary, build_library
 from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.planning import representation as rep
-from hoijax.train import checkpoint
+from hoijax.train import checkpoint, sampling
 from hoijax.train.ppo import PPOConfig, PPOState, agreed, make_ppo
 
 BODY_DOF, FINGER_DOF = np.array(names.BODY_DOF), np.array(names.FINGER_DOF)
 DYNAMIC_SOURCES = ("deepmimic", "bandai", "bandai2", "cmu", "omomo")
 SKIP_WORDS = ("getup", "crawl", "roll", "backflip", "cartwheel")  # floor and acrobatic clips: left out
+SAMPLING_FILE = "clip_sampling.json"  # per-clip failure rates and weights of a failure-sampling run
 
 
 def split_of(name: str, every: int = 10) -> str:
@@ -77,6 +78,9 @@ class ExpertRunConfig:
     ckpt_every: int = 20  # PPO updates
     physics: str = "mjx"  # "mjx", or "host": MuJoCo C on the CPU behind a callback (envs.host; no accelerator)
     threads: int | None = None  # host physics: worker threads (default: all cores)
+    # share of clip draws by each clip's failure rate (PHC's hard negative mining; train.sampling); 0: off
+    failure_sampling: float = 0.0
+    failure_decay: float = 0.99  # per-update EMA decay of the per-clip failure rates
 
 
 def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute"):
@@ -216,7 +220,11 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
         from hoijax.train.ppo import env_mesh
 
         mesh = env_mesh()
-    init, update = make_ppo(env, pcfg, cfg.ppo, mesh)
+    mining = cfg.failure_sampling > 0
+    if mining and len(clip_names) != env.lib.num_clips:
+        raise ValueError(f"failure sampling needs one name per clip: {len(clip_names)} names, "
+                         f"{env.lib.num_clips} clips")
+    init, update = make_ppo(env, pcfg, cfg.ppo, mesh, num_clips=env.lib.num_clips if mining else 0)
     writer = jax.process_index() == 0
     s = init(jax.random.PRNGKey(seed))
     s = resume_state(run_dir, s, log)
@@ -224,11 +232,28 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
         f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
             "policy": dataclasses.asdict(pcfg), "clips": list(clip_names)}
+    lib, base_w = env.lib, np.asarray(env.lib.weight)
+    hazard = sampling.load_hazard(run_dir / SAMPLING_FILE, list(clip_names)) if mining else None
+
+    def save():
+        save_run(run_dir, s, meta)
+        if mining:
+            sampling.save_sampling(run_dir / SAMPLING_FILE, list(clip_names), hazard, np.asarray(lib.weight))
+
     t0 = last = time.perf_counter()
     with open(run_dir / "log.jsonl", "a") as logf:
         while int(s.updates) < updates:
-            s, m = update(s)
-            m = {k: float(v) for k, v in jax.device_get(m).items()}
+            if mining:
+                w = sampling.failure_weights(base_w, hazard, cfg.failure_sampling)
+                lib = lib.replace(weight=jp.asarray(w, jp.float32))
+            s, m = update(s, lib)
+            m = jax.device_get(m)
+            if mining:
+                hazard = sampling.update_hazard(hazard, m.pop("clip_failures"), m.pop("clip_steps"),
+                                                cfg.failure_decay)
+            m = {k: float(v) for k, v in m.items()}
+            if mining:
+                m["clip_weight_max"] = float(np.max(lib.weight))
             now = time.perf_counter()
             row = {"update": int(s.updates), "env_steps": int(s.env_steps), **m,
                    "steps_per_s": round(cfg.ppo.num_envs * cfg.ppo.horizon / (now - last), 1),
@@ -239,14 +264,14 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
                 logf.flush()
                 log(f"[expert] {json.dumps(row)}")
             if int(s.updates) % cfg.ckpt_every == 0 and writer:
-                save_run(run_dir, s, meta)
+                save()
             # process 0 decides (its clock, its STOP file) and every process follows
             out_of_time = minutes is not None and now - t0 > 60 * minutes
             if agreed(writer and (out_of_time or checkpoint.stop_requested(run_dir))):
                 log(f"[expert] stopping at update {int(s.updates)} ({'time' if out_of_time else 'STOP file'})")
                 break
     if writer:
-        save_run(run_dir, s, meta)
+        save()
     return s, env, pcfg
 
 

@@ -175,12 +175,17 @@ def agreed(flag: bool) -> bool:
     return bool(multihost_utils.broadcast_one_to_all(np.asarray(flag, np.int32)))
 
 
-def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: Mesh | None = None):
-    """(init(key) -> PPOState, update(PPOState) -> (PPOState, metrics)); update is jitted.
+def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: Mesh | None = None,
+             num_clips: int = 0):
+    """(init(key) -> PPOState, update(PPOState[, data]) -> (PPOState, metrics)); update is jitted.
 
     With a `mesh`, the env batch (and every per-env array of the rollout) is split over its devices and
     the parameters are replicated; XLA inserts the gradient all-reduce, so one update is the same
     computation as on one device for the same total batch and seed (up to float summation order).
+    A bindable env (`env.data()`, `env.bind(data)`) takes new data of the same shapes at every update
+    without recompiling (train.sampling changes the library's clip weights so). With `num_clips`, the
+    metrics also hold (num_clips,) counts over the rollout, by the env's `info["clip"]`: `clip_steps`
+    (control steps played) and `clip_failures` (episodes ended by a termination, not a truncation).
     """
     if policy_cfg.obs_size != env.observation_size or policy_cfg.action_size != env.action_size:
         raise ValueError(f"policy sizes ({policy_cfg.obs_size}, {policy_cfg.action_size}) do not match the env's "
@@ -265,6 +270,10 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             env_next = shard_envs(jax.tree.map(pick, fresh, nxt))
             out = {"obs": obs, "action": a, "log_prob": ex["log_prob"], "mu": ex["mu"], "value": v,
                    "reward": reward, "done": nxt.done, "episode_reward": nxt.reward}
+            if num_clips:
+                clip = jax.nn.one_hot(nxt.info["clip"], num_clips)
+                failed = done & ~nxt.info["truncated"]
+                out["clip_steps"], out["clip_failures"] = clip.sum(0), (clip * failed[:, None]).sum(0)
             return (env_next, key), out
 
         (env_state, key), traj = jax.lax.scan(one, (s.env_state, key), None, length=cfg.horizon)
@@ -328,11 +337,13 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
                        value=jp.mean(traj["value"]))
         if cfg.kl_threshold is not None:
             metrics["learning_rate"] = learning_rate_of(opt_state)
+        if num_clips:
+            metrics.update(clip_steps=traj["clip_steps"].sum(0), clip_failures=traj["clip_failures"].sum(0))
         new = PPOState(params[0], params[1], norm, opt_state, env_state, key, s.updates + 1,
                        s.env_steps + batch)
         return new, metrics
 
-    def update(s: PPOState):
-        return _update(s, data0)
+    def update(s: PPOState, data=None):
+        return _update(s, data0 if data is None else data)
 
     return init, update

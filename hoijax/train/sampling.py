@@ -1,0 +1,76 @@
+"""Which clips reference state initialisation starts from: more often the ones the policy fails on.
+
+PHC trains its primitives with hard negative mining: motions the policy fails are sampled more. Here the
+failure rate of each clip comes for free from training itself (PPO counts, per clip, the control steps
+played and the episodes that ended in a termination rather than at the clip's end: `make_ppo(...,
+num_clips=N)`), so no separate evaluation pass is needed. Per clip we keep an exponential moving average
+of its hazard, failures per control step, and draw clips from
+
+    w = (1 - mix) * base + mix * hazard / sum(hazard),
+
+with `base` the library's own weights, so every clip keeps at least (1 - mix) of its share. These are
+plain numpy functions the trainer calls between updates; the library's `weight` array is data to the
+jitted update, so changing it does not recompile.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def update_hazard(hazard: np.ndarray | None, failures: np.ndarray, steps: np.ndarray,
+                  decay: float) -> np.ndarray:
+    """EMA of failures per control step, per clip; clips not played this update keep their estimate.
+    The first estimate of a clip is its first measurement (no bias towards 0)."""
+    failures, steps = np.asarray(failures, np.float64), np.asarray(steps, np.float64)
+    if failures.shape != steps.shape or failures.ndim != 1:
+        raise ValueError(f"failures {failures.shape} and steps {steps.shape} must be equal 1-d shapes")
+    if not 0.0 <= decay < 1.0:
+        raise ValueError(f"decay must be in [0, 1), got {decay}")
+    now = np.divide(failures, steps, out=np.zeros_like(failures), where=steps > 0)
+    if hazard is None:
+        return np.where(steps > 0, now, np.nan)
+    old = np.asarray(hazard, np.float64)
+    mixed = np.where(np.isnan(old), now, decay * old + (1.0 - decay) * now)
+    return np.where(steps > 0, mixed, old)
+
+
+def failure_weights(base: np.ndarray, hazard: np.ndarray | None, mix: float) -> np.ndarray:
+    """Clip sampling probabilities: (1 - mix) base + mix hazard / sum(hazard) (module docstring).
+    Clips with no estimate yet count as the mean of the others; with no failure anywhere, `base`."""
+    if not 0.0 <= mix <= 1.0:
+        raise ValueError(f"failure sampling mix must be in [0, 1], got {mix}")
+    base = np.asarray(base, np.float64) / np.sum(base)
+    if hazard is None or np.all(np.isnan(hazard)):
+        return base
+    h = np.asarray(hazard, np.float64)
+    h = np.where(np.isnan(h), np.nanmean(h), h)
+    if h.sum() <= 0.0:
+        return base
+    return (1.0 - mix) * base + mix * h / h.sum()
+
+
+def save_sampling(path: Path, clip_names: list[str], hazard: np.ndarray | None, weights: np.ndarray) -> None:
+    """The per-clip hazard and weights as JSON (temp file, then rename), for resuming and for reading."""
+    path = Path(path)
+    h = [None if hazard is None or np.isnan(x) else float(x) for x in (hazard if hazard is not None
+                                                                      else [np.nan] * len(clip_names))]
+    rows = {n: {"hazard": hz, "weight": float(w)} for n, hz, w in zip(clip_names, h, weights, strict=True)}
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(rows, indent=1))
+    os.replace(tmp, path)
+
+
+def load_hazard(path: Path, clip_names: list[str]) -> np.ndarray | None:
+    """The saved hazard in `clip_names` order; None without a file or when it holds other clips."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    rows = json.loads(path.read_text())
+    if set(rows) != set(clip_names):
+        return None
+    return np.array([np.nan if rows[n]["hazard"] is None else rows[n]["hazard"] for n in clip_names])
