@@ -59,6 +59,8 @@ planner-pack: setup
 # (envs/host.py), the rest jitted JAX (multi-threaded XLA: no MJX step to deadlock). docs/EXPERTS.md.
 EXPERT_RUN ?= runs/expert_full_cpu
 EXPERT_CLIPS ?= deepmimic_run,deepmimic_jump
+EXPERT_UPDATES ?= 1000000  # a ceiling; MINUTES or a STOP file ends a CPU segment
+EXPERT_FLAGS ?=  # more train_expert.py flags, e.g. --failure-sampling 0.5
 MINUTES ?= 60
 .devcarry/planner/corpus.npz:
 	$(MAKE) planner-pack
@@ -68,7 +70,8 @@ expert-cpu: setup .devcarry/planner/corpus.npz
 	  then mkdir -p $(EXPERT_RUN) && cp .devcarry/resume/$(notdir $(EXPERT_RUN))/* $(EXPERT_RUN)/; fi
 	XLA_FLAGS= $(BIN)/python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
 	  --run-dir $(EXPERT_RUN) --physics host --envs 64 --reset-pool 64 --clips $(EXPERT_CLIPS) \
-	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr 1e-5 --minutes $(MINUTES)
+	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr 1e-5 --minutes $(MINUTES) \
+	  --updates $(EXPERT_UPDATES) $(EXPERT_FLAGS)
 
 fit-skeleton: setup
 	$(BIN)/python experiments/fit_skeleton.py

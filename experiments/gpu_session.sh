@@ -108,9 +108,9 @@ start() {
   [ "${BENCH:-0}" = 1 ] && bench 200 75 || install
   for run in $RUNS; do seed "$run"; done
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual
+    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
-    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual
+    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5
   # BENCH=env: the env benchmark runs while the experts build on the CPU (their first GPU update starts about
   # 270 s in), and the planner, which uses the card at once, starts after it
   [ "${BENCH:-0}" = env ] && bench_env "${ENV_SECS:-120}"
