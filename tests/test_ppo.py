@@ -7,6 +7,7 @@ import jax.numpy as jp
 import numpy as np
 import pytest
 from flax import struct
+from toy_envs import ToyStateInfo, TwoClips
 
 from hoijax.experts.policy import PolicyConfig
 from hoijax.train.ppo import PPOConfig, adaptive_learning_rate, gae, gaussian_kl, make_ppo
@@ -51,16 +52,6 @@ class Endless:
         t = s.t + 1
         end = t >= 4
         return s.replace(t=t, reward=jp.ones(()), done=end.astype(jp.float32), info={"truncated": end})
-
-
-@struct.dataclass
-class ToyStateInfo:
-    t: jax.Array
-    obs: jax.Array
-    reward: jax.Array
-    done: jax.Array
-    metrics: dict
-    info: dict
 
 
 def _value_after_training(bootstrap: bool) -> float:
@@ -283,36 +274,12 @@ def test_a_constant_rate_run_resumes_under_the_adaptive_rate_from_its_weights(tm
     np.testing.assert_array_equal(jax.tree.leaves(same.opt_state)[-1], jax.tree.leaves(s.opt_state)[-1])
 
 
-class TwoClips:
-    """Clip 0 plays 4 steps and is truncated; clip 1 fails at its first step. Starts by `data['weight']`."""
-    observation_size, action_size = 2, 1
-
-    def __init__(self, weight=(0.5, 0.5)):
-        self._data = {"weight": jp.asarray(weight, jp.float32)}
-
-    def data(self):
-        return self._data
-
-    def bind(self, data):
-        new = TwoClips()
-        new._data = data
-        return new
-
-    def reset(self, key):
-        clip = jax.random.choice(key, 2, p=self._data["weight"])
-        return ToyStateInfo(jp.zeros((), jp.int32), jp.ones(2), jp.zeros(()), jp.zeros(()), {},
-                            {"clip": clip, "truncated": jp.zeros((), bool)})
-
-    def step(self, s, a):
-        t = s.t + 1
-        fail, trunc = s.info["clip"] == 1, (s.info["clip"] == 0) & (t >= 4)
-        return s.replace(t=t, done=(fail | trunc).astype(jp.float32), info={**s.info, "truncated": trunc})
-
-
 def test_clip_counts_and_new_library_weights_take_effect_without_a_new_env():
     pcfg = PolicyConfig(obs_size=2, action_size=1, hidden=(4,), activation="tanh", log_std_init=-1.0)
     cfg = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
-    init, update = make_ppo(TwoClips(), pcfg, cfg, num_clips=2)
+    draw = lambda d, k: jax.random.choice(k, 2, p=d["weight"])  # noqa: E731
+    env = TwoClips({"weight": jp.asarray([0.5, 0.5], jp.float32)}, draw)
+    init, update = make_ppo(env, pcfg, cfg, num_clips=2)
     s, m = update(init(jax.random.PRNGKey(0)))
     steps, fails = np.asarray(m["clip_steps"]), np.asarray(m["clip_failures"])
     assert steps.sum() == 16 * 8 and steps.min() > 0

@@ -1,9 +1,8 @@
 """Failure-weighted clip sampling (train.sampling) against hand computations."""
 
-import jax
 import numpy as np
 import pytest
-from flax import struct
+from toy_envs import TwoClips
 
 from hoijax.train.sampling import failure_weights, load_hazard, save_sampling, update_hazard
 
@@ -39,59 +38,19 @@ def test_sampling_file_round_trip(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
-@struct.dataclass
-class _State:
-    t: jax.Array
-    obs: jax.Array
-    reward: jax.Array
-    done: jax.Array
-    metrics: dict
-    info: dict
-
-
-class _TwoClipEnv:
-    """A motion library of clips 'a' and 'b' drawn by `sample_start`; 'a' plays 4 steps and is truncated,
-    'b' fails at its first step. No physics: the test is about the trainer's clip weights."""
-    observation_size, action_size = 2, 1
-
-    def __init__(self, lib):
-        self.lib = lib
-
-    def data(self):
-        return self.lib
-
-    def bind(self, lib):
-        return _TwoClipEnv(lib)
-
-    def reset(self, key):
-        import jax.numpy as jp
-
-        from hoijax.data.library import sample_start
-
-        clip, _ = sample_start(self.lib, key)
-        return _State(jp.zeros((), jp.int32), jp.ones(2), jp.zeros(()), jp.zeros(()), {},
-                            {"clip": clip, "truncated": jp.zeros((), bool)})
-
-    def step(self, s, a):
-        import jax.numpy as jp
-
-        t = s.t + 1
-        fail, trunc = s.info["clip"] == 1, (s.info["clip"] == 0) & (t >= 4)
-        return s.replace(t=t, done=(fail | trunc).astype(jp.float32), info={**s.info, "truncated": trunc})
-
-
 def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
     import json
 
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.clip import from_arrays
-    from hoijax.data.library import build_library
+    from hoijax.data.library import build_library, sample_start
     from hoijax.train.expert import SAMPLING_FILE, ExpertRunConfig, train_expert
     from hoijax.train.ppo import PPOConfig
 
     T = 8
     clip = lambda n: from_arrays(n, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
-    env = _TwoClipEnv(build_library([clip("a"), clip("b")], fitted_skeleton().offsets))
+    env = TwoClips(build_library([clip("a"), clip("b")], fitted_skeleton().offsets),
+                   lambda lib, key: sample_start(lib, key)[0])
     ppo = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
     cfg = ExpertRunConfig(ppo=ppo, hidden=(4,), failure_sampling=0.8, ckpt_every=100)
     train_expert(tmp_path, env, ["a", "b"], cfg, "toy", updates=3, minutes=None, log=lambda m: None)
