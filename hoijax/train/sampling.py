@@ -57,9 +57,9 @@ def failure_weights(base: np.ndarray, hazard: np.ndarray | None, mix: float) -> 
 def save_sampling(path: Path, clip_names: list[str], hazard: np.ndarray | None, weights: np.ndarray) -> None:
     """The per-clip hazard and weights as JSON (temp file, then rename), for resuming and for reading."""
     path = Path(path)
-    h = [None if hazard is None or np.isnan(x) else float(x) for x in (hazard if hazard is not None
-                                                                      else [np.nan] * len(clip_names))]
-    rows = {n: {"hazard": hz, "weight": float(w)} for n, hz, w in zip(clip_names, h, weights, strict=True)}
+    h = np.full(len(clip_names), np.nan) if hazard is None else np.asarray(hazard, np.float64)
+    rows = {n: {"hazard": None if np.isnan(hz) else float(hz), "weight": float(w)}
+            for n, hz, w in zip(clip_names, h, weights, strict=True)}
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(rows, indent=1))
     os.replace(tmp, path)
