@@ -2,8 +2,9 @@
 # One lent-GPU session in a few `run` calls: benchmark, then train the planner and both experts at once on
 # the one card (background processes in their own sessions, so they outlive a call), and bring their
 # newest weights back at the end of every call: a lent machine can be taken back mid-call, and then only
-# what earlier calls returned survives. Needs carried: .whl .devcarry data/cache/coacd (first call only;
-# a warm machine keeps them).
+# what earlier calls returned survives. Needs carried: .whl .devcarry/{data,planner,expert} data/cache/coacd
+# (+ .devcarry/resume/<run> to resume one; first call only, a warm machine keeps them). All of .devcarry
+# is too big now: the CPU expert's resume point (.devcarry/resume/expert_full_cpu) is 29 MiB.
 #
 #   bash experiments/gpu_session.sh bench [ENV_SECS PLAN_SECS]  # the benchmarks alone; ENV_SECS per variant
 #   [VARIANTS=... BATCHES=...] bash experiments/gpu_session.sh bench-env SECS  # the env benchmark alone
