@@ -62,6 +62,9 @@ EXPERT_CLIPS ?= deepmimic_run,deepmimic_jump
 EXPERT_UPDATES ?= 1000000  # a ceiling; MINUTES or a STOP file ends a CPU segment
 EXPERT_FLAGS ?=  # more train_expert.py flags, e.g. --failure-sampling 0.5
 MINUTES ?= 60
+# a run dir with no checkpoint (and no resume point) starts from the shipped expert: policy, normaliser,
+# counters, hazards, and its value net where it holds one (else 50 value-only updates first)
+EXPERT_INIT ?= data/checkpoints/expert_full_body_cpu
 .devcarry/planner/corpus.npz:
 	$(MAKE) planner-pack
 expert-cpu: setup .devcarry/planner/corpus.npz
@@ -71,7 +74,8 @@ expert-cpu: setup .devcarry/planner/corpus.npz
 	XLA_FLAGS= $(BIN)/python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
 	  --run-dir $(EXPERT_RUN) --physics host --envs 64 --reset-pool 64 --clips $(EXPERT_CLIPS) \
 	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr 1e-5 --minutes $(MINUTES) \
-	  --updates $(EXPERT_UPDATES) $(EXPERT_FLAGS)
+	  --updates $(EXPERT_UPDATES) $(if $(wildcard $(EXPERT_INIT)/policy.msgpack),--init-from $(EXPERT_INIT)) \
+	  $(EXPERT_FLAGS)
 
 fit-skeleton: setup
 	$(BIN)/python experiments/fit_skeleton.py

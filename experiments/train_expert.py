@@ -87,6 +87,10 @@ def main(argv=None) -> int:
                    help="rl_games' KL-adaptive learning rate around this KL (default: the constant --lr)")
     p.add_argument("--failure-sampling", type=float, default=0.0,
                    help="share of clip draws by per-clip failure rate (PHC's hard negative mining; 0: off)")
+    p.add_argument("--init-from", type=Path, default=None,
+                   help="a shipped checkpoint folder to start a run dir without a checkpoint from")
+    p.add_argument("--value-warmup", type=int, default=50,
+                   help="updates that fit only the value net when --init-from holds none of these widths")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
@@ -114,13 +118,16 @@ def main(argv=None) -> int:
                               **({"learning_rate": a.lr} if a.lr else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
-                          threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling)
+                          threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
+                          value_warmup=a.value_warmup)
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":
-        train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log, include=include)
+        train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log, include=include,
+                        init=a.init_from)
     else:
-        train_hoi(a.run_dir, a.pack, a.object, cfg, updates=a.updates, minutes=a.minutes, log=log)
+        train_hoi(a.run_dir, a.pack, a.object, cfg, updates=a.updates, minutes=a.minutes, log=log,
+                  init=a.init_from)
     return 0
 
 

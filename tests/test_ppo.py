@@ -1,6 +1,7 @@
 """PPO on a toy reaching task (the algorithm, fast) and GAE against a hand computation."""
 
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jp
@@ -291,3 +292,66 @@ def test_clip_counts_and_new_library_weights_take_effect_without_a_new_env():
     assert np.asarray(m["clip_steps"]).tolist() == [128, 0]
     s, m = update(s)  # back to the env's own data
     assert np.asarray(m["clip_steps"])[1] > 0
+
+
+def test_policy_frozen_until_holds_the_policy_while_the_value_learns():
+    """policy_frozen_until 3: updates 1-3 (s.updates 0-2) move the value only; the next one moves the policy."""
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
+    cfg = PPOConfig(num_envs=8, horizon=4, num_epochs=1, num_minibatches=1, learning_rate=1e-2, value_hidden=(8,),
+                    normalizer_warmup=0, policy_frozen_until=3)
+    init, update = make_ppo(Reach2D(), pcfg, cfg)
+    s = init(jax.random.PRNGKey(4))
+    p0 = jax.tree.leaves(s.policy)
+    for _ in range(3):
+        v_before = jax.tree.leaves(s.value)
+        s, _ = update(s)
+        assert all(np.array_equal(a, b) for a, b in zip(p0, jax.tree.leaves(s.policy), strict=True))
+        assert not all(np.array_equal(a, b) for a, b in zip(v_before, jax.tree.leaves(s.value), strict=True))
+    s, _ = update(s)
+    assert not all(np.array_equal(a, b) for a, b in zip(p0, jax.tree.leaves(s.policy), strict=True))
+
+
+def test_a_run_starts_from_a_shipped_checkpoint(tmp_path):
+    """export_expert keeps the value net and the failure-sampling hazards; init_from puts policy, value,
+    normaliser and counters back (float16-rounded); an export without a value net holds the policy for
+    value_warmup updates past its count, and a resumed run keeps that hold."""
+    from hoijax.experts.shipped import export_expert
+    from hoijax.train.expert import ExpertRunConfig, _start_config, init_from, save_run
+
+    env = Reach2D()
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
+    cfg = PPOConfig(num_envs=8, horizon=4, num_epochs=1, num_minibatches=1, learning_rate=1e-2, value_hidden=(8,),
+                    normalizer_warmup=0)
+    init, update = make_ppo(env, pcfg, cfg)
+    s = init(jax.random.PRNGKey(0))
+    for _ in range(2):
+        s, _ = update(s)
+    run_cfg = ExpertRunConfig(ppo=cfg, hidden=(8,), value_warmup=5)
+    meta = {"expert": "full_body", "policy": dataclasses.asdict(pcfg),
+            "config": json.loads(json.dumps(dataclasses.asdict(run_cfg)))}
+    save_run(tmp_path / "run", s, meta)
+    (tmp_path / "run" / "clip_sampling.json").write_text('{"a": 1}')
+    out = export_expert(tmp_path / "run", tmp_path / "ship", card="cpu (test)")
+    assert (out / "clip_sampling.json").read_text() == '{"a": 1}'
+    f16 = lambda t: [np.asarray(x).astype(np.float16).astype(np.float32) for x in jax.tree.leaves(t)]
+    lines = []
+    r, fits = init_from(init(jax.random.PRNGKey(1)), out, pcfg, (8,), lines.append)
+    assert fits and int(r.updates) == 2 and int(r.env_steps) == 2 * 32 and "with its value net" in lines[0]
+    for want, got in ((s.policy, r.policy), (s.value, r.value)):
+        for a, b in zip(f16(want), jax.tree.leaves(got), strict=True):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(r.norm.mean, s.norm.mean, rtol=1e-6)
+    assert _start_config(run_cfg, tmp_path / "fresh", out).ppo.policy_frozen_until == 0
+    # value widths that differ from the shipped net's: a fresh value net, the policy held 5 updates
+    wide = dataclasses.replace(run_cfg, ppo=dataclasses.replace(cfg, value_hidden=(16,)))
+    assert _start_config(wide, tmp_path / "fresh", out, lines.append).ppo.policy_frozen_until == 2 + 5
+    init_w, _ = make_ppo(env, pcfg, wide.ppo)
+    _, fits = init_from(init_w(jax.random.PRNGKey(1)), out, pcfg, (16,), lines.append)
+    assert not fits and "a fresh value net" in lines[-1]
+    held = _start_config(wide, tmp_path / "fresh", out)
+    meta_held = {**meta, "config": json.loads(json.dumps(dataclasses.asdict(held)))}
+    save_run(tmp_path / "resumed", s, meta_held)
+    assert _start_config(wide, tmp_path / "resumed", None).ppo.policy_frozen_until == 7
+    other = PolicyConfig(obs_size=4, action_size=2, hidden=(16,), activation="tanh")
+    with pytest.raises(ValueError, match="hidden \\[8\\]"):
+        init_from(r, out, other, (8,))

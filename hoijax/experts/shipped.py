@@ -1,6 +1,7 @@
 """Shipped expert checkpoints: export a PPO run to `data/checkpoints/<name>/`, load it back.
 
-A checkpoint folder holds `policy.msgpack` (policy params, observation normaliser, PolicyConfig) and
+A checkpoint folder holds `policy.msgpack` (policy params, observation normaliser, PolicyConfig and, from
+session 17 on, the value net and its widths, so that training can go on from it: train.expert.init_from) and
 `manifest.json` (expert kind, observation/action layout versions, training clips, PPO updates and
 env steps, metrics, date, card; `trained` says whether PPO ran at all) and `curve.png` (the learning
 curve of the run). `load_expert` refuses a folder whose layout versions differ from this code's.
@@ -88,8 +89,12 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     meta = json.loads((run_dir / f"{name}.index.json").read_text())["meta"]
     pcfg = _policy_config(meta["policy"])
     policy, norm = init_policy(jax.random.PRNGKey(0), pcfg)
-    tree, _ = checkpoint.restore(run_dir, name, {"policy": policy, "norm": norm, "updates": np.zeros((), np.int32),
-                                                 "env_steps": np.zeros((), np.float32)})
+    value_hidden = meta.get("config", {}).get("ppo", {}).get("value_hidden")
+    template = {"policy": policy, "norm": norm, "updates": np.zeros((), np.int32),
+                "env_steps": np.zeros((), np.float32)}
+    if value_hidden is not None:
+        template["value"] = _value_template(value_hidden, pcfg.obs_size)
+    tree, _ = checkpoint.restore(run_dir, name, template)
     kind = meta["expert"]
     rows = [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines() if x.strip()] \
         if (run_dir / "log.jsonl").exists() else []
@@ -97,6 +102,10 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                                              np.dtype(store_dtype)),
             "norm": {k: np.asarray(getattr(tree["norm"], k)) for k in ("mean", "var", "count")},
             "config": json.dumps(dataclasses.asdict(pcfg))}
+    if value_hidden is not None:
+        blob["value"] = checkpoint.cast_floats(serialization.to_state_dict(jax.device_get(tree["value"])),
+                                               np.dtype(store_dtype))
+        blob["value_hidden"] = json.dumps(list(value_hidden))
     write_bytes(out_dir / "policy.msgpack", serialization.msgpack_serialize(blob))
     updates, env_steps = int(tree["updates"]), int(tree["env_steps"])
     if rows:
@@ -110,8 +119,30 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                 "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card,
                 "stored_dtype": str(np.dtype(store_dtype)),
                 "action": meta.get("config", {}).get("action", "absolute")}
+    if (run_dir / "clip_sampling.json").exists():  # a failure-sampling run's per-clip hazards, to go on from
+        write_bytes(out_dir / "clip_sampling.json", (run_dir / "clip_sampling.json").read_bytes())
     write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
     return out_dir
+
+
+def _value_template(value_hidden, obs_size: int) -> dict:
+    from hoijax.train.ppo import PPOConfig, init_value
+
+    return init_value(jax.random.PRNGKey(0), PPOConfig(value_hidden=tuple(value_hidden)), obs_size)
+
+
+def load_value(path: Path) -> tuple[tuple[int, ...], dict] | None:
+    """(widths, params) of the value net a shipped checkpoint holds (float32), or None for one exported
+    without it (before session 17)."""
+    from hoijax.train.checkpoint import cast_floats
+
+    blob = serialization.msgpack_restore((Path(path) / "policy.msgpack").read_bytes())
+    if "value" not in blob:
+        return None
+    widths = tuple(json.loads(blob["value_hidden"]))
+    obs_size = json.loads(blob["config"])["obs_size"]
+    template = _value_template(widths, obs_size)
+    return widths, serialization.from_state_dict(template, cast_floats(blob["value"], np.float32))
 
 
 def load_expert(path: Path) -> tuple[PolicyConfig, dict, Normalizer, dict]:

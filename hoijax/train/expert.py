@@ -81,6 +81,9 @@ class ExpertRunConfig:
     # share of clip draws by each clip's failure rate (PHC's hard negative mining; train.sampling); 0: off
     failure_sampling: float = 0.0
     failure_decay: float = 0.99  # per-update EMA decay of the per-clip failure rates
+    # a start from a shipped checkpoint without a value net (of these widths) holds the policy this many
+    # updates while a fresh value net is fitted to it (PPOConfig.policy_frozen_until)
+    value_warmup: int = 50
 
 
 def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute"):
@@ -149,7 +152,7 @@ def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
 
 def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRunConfig(), updates: int = 10_000,
                     minutes: float | None = None, seed: int = 0, log=print, mesh=None,
-                    include: tuple[str, ...] | None = None):
+                    include: tuple[str, ...] | None = None, init: Path | None = None):
     """PPO on the full-body imitation env until `updates` total (or `minutes`); resumes from run_dir.
     `include`: keep only the clips whose name contains one of these strings (e.g. a CPU run on a few clips).
     With more than one device (local or across jax.distributed processes) the env batch is split over
@@ -164,14 +167,15 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
             raise ValueError(f"no training clip of {corpus} matches {list(include)}")
     env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
-                        t_build)
+                        t_build, init)
 
 
 HOI_RUN = ExpertRunConfig(hands="articulated")
 
 
 def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig = HOI_RUN,
-              updates: int = 10_000, minutes: float | None = None, seed: int = 0, log=print, mesh=None):
+              updates: int = 10_000, minutes: float | None = None, seed: int = 0, log=print, mesh=None,
+              init: Path | None = None):
     """PPO on the HOI imitation env of one object, on the clips of a pack (`save_clip_pack`); resumable."""
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.clip import load_clip_pack
@@ -182,7 +186,7 @@ def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig 
         raise ValueError(f"pack {pack} holds no clips of object {object_name!r}")
     env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name, cfg.action)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, f"hoi_{object_name}", updates, minutes, seed,
-                        log, mesh, t_build)
+                        log, mesh, t_build, init)
 
 
 def resume_state(run_dir: Path, s: PPOState, log=print) -> PPOState:
@@ -203,9 +207,53 @@ def resume_state(run_dir: Path, s: PPOState, log=print) -> PPOState:
     return s
 
 
+def init_from(s: PPOState, path: Path, pcfg, value_hidden: tuple[int, ...], log=print) -> tuple[PPOState, bool]:
+    """`s` with a shipped checkpoint's policy, normaliser and counters put in, and its value net when it holds
+    one of these widths (then True); Adam starts afresh. Its failure-sampling hazards are for the caller."""
+    from hoijax.experts.shipped import load_expert, load_value
+
+    got, policy, norm, manifest = load_expert(path)
+    if (got.obs_size, got.action_size, tuple(got.hidden)) != (pcfg.obs_size, pcfg.action_size, tuple(pcfg.hidden)):
+        raise ValueError(f"{path}: policy (obs {got.obs_size}, act {got.action_size}, hidden {list(got.hidden)}) "
+                         f"differs from this run's (obs {pcfg.obs_size}, act {pcfg.action_size}, "
+                         f"hidden {list(pcfg.hidden)})")
+    value = load_value(path)
+    fits = value is not None and tuple(value[0]) == tuple(value_hidden)
+    s = s.replace(policy=jax.tree.map(jp.asarray, policy), norm=jax.tree.map(jp.asarray, norm),
+                  updates=jp.asarray(manifest["ppo_updates"], jp.int32),
+                  env_steps=jp.asarray(manifest["env_steps"], s.env_steps.dtype),
+                  **({"value": jax.tree.map(jp.asarray, value[1])} if fits else {}))
+    log(f"[expert] started from {path} at update {manifest['ppo_updates']} "
+        f"({'with its value net' if fits else 'a fresh value net'}; fresh optimizer state)")
+    return s, fits
+
+
+def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=print) -> ExpertRunConfig:
+    """The run's config with `policy_frozen_until` set: the saved run's on resume; for a start from a shipped
+    checkpoint without a value net of the run's widths, its update count + cfg.value_warmup."""
+    from hoijax.experts.shipped import load_value
+
+    source = checkpoint.newest(run_dir, ("ppo", "weights"), "updates")
+    if source is not None:
+        frozen = checkpoint.meta_of(run_dir, source).get("config", {}).get("ppo", {}).get("policy_frozen_until", 0)
+    elif init is not None:
+        value = load_value(init)
+        fits = value is not None and tuple(value[0]) == tuple(cfg.ppo.value_hidden)
+        start = json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"]
+        frozen = 0 if fits else start + cfg.value_warmup
+        if frozen:
+            log(f"[expert] the policy is held until update {frozen} while a value net is fitted to it")
+    else:
+        frozen = 0
+    frozen = max(int(frozen), cfg.ppo.policy_frozen_until)
+    return dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, policy_frozen_until=frozen))
+
+
 def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig, kind: str, updates: int,
-                 minutes: float | None, seed: int = 0, log=print, mesh=None, t_build: float | None = None):
-    """The PPO loop shared by both experts: resume, update, log every update, checkpoint every ckpt_every."""
+                 minutes: float | None, seed: int = 0, log=print, mesh=None, t_build: float | None = None,
+                 init: Path | None = None):
+    """The PPO loop shared by both experts: resume, update, log every update, checkpoint every ckpt_every.
+    A run dir without a checkpoint starts from the shipped checkpoint `init` when one is given."""
     from hoijax.experts.policy import PolicyConfig
 
     if cfg.physics not in ("mjx", "host"):
@@ -214,6 +262,7 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_build = time.perf_counter() if t_build is None else t_build
+    cfg = _start_config(cfg, run_dir, init, log)
     pcfg = PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=cfg.hidden,
                         activation="silu")
     if mesh is None and jax.device_count() > 1:
@@ -224,10 +273,15 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     if mining and len(clip_names) != env.lib.num_clips:
         raise ValueError(f"failure sampling needs one name per clip: {len(clip_names)} names, "
                          f"{env.lib.num_clips} clips")
-    init, update = make_ppo(env, pcfg, cfg.ppo, mesh, num_clips=env.lib.num_clips if mining else 0)
+    init_state, update = make_ppo(env, pcfg, cfg.ppo, mesh, num_clips=env.lib.num_clips if mining else 0)
     writer = jax.process_index() == 0
-    s = init(jax.random.PRNGKey(seed))
+    fresh = checkpoint.newest(run_dir, ("ppo", "weights"), "updates") is None
+    s = init_state(jax.random.PRNGKey(seed))
     s = resume_state(run_dir, s, log)
+    if fresh and init is not None:
+        s, _ = init_from(s, Path(init), pcfg, cfg.ppo.value_hidden, log)
+        if mining and (Path(init) / SAMPLING_FILE).exists() and not (run_dir / SAMPLING_FILE).exists():
+            (run_dir / SAMPLING_FILE).write_bytes((Path(init) / SAMPLING_FILE).read_bytes())
     log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
         f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),

@@ -57,6 +57,9 @@ class PPOConfig:
     # the first rollout is otherwise normalised by the initial statistics (mean 0, var 1), and the first
     # gradient steps on raw observations moved the mean action by ~0.3 (KL ~1e3 at log-std -2.9, H100 run)
     normalizer_warmup: int = 1
+    # the update count before which the policy is held (value and normaliser still learn): a run started
+    # from a shipped policy without its value net first fits a value to that policy (train.expert.init_from)
+    policy_frozen_until: int = 0
     max_grad_norm: float = 1.0  # clips the policy's and the value's gradient each to this global norm
     bounds_loss_coef: float = 10.0  # rl_games' bound loss (PHC, InterMimic): sum of relu(|mu| - 1)^2
     bootstrap_truncation: bool = True  # r + gamma V(s') on truncated steps (module docstring)
@@ -89,6 +92,11 @@ class PPOState:
 
 def _value_net(cfg: PPOConfig) -> MLP:
     return MLP(tuple(cfg.value_hidden), 1, "relu")
+
+
+def init_value(key, cfg: PPOConfig, obs_size: int) -> dict:
+    """Fresh parameters of the value MLP (widths cfg.value_hidden, ReLU) for observations of obs_size."""
+    return _value_net(cfg).init(key, jp.zeros((1, obs_size)))["params"]
 
 
 def gaussian_kl(mu0, log_std0, mu1, log_std1):
@@ -228,7 +236,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
     def init(key) -> PPOState:
         k_pol, k_val, k_env, k_run = jax.random.split(key, 4)
         policy, norm = init_policy(k_pol, policy_cfg)
-        value = value_net.init(k_val, jp.zeros((1, policy_cfg.obs_size)))["params"]
+        value = init_value(k_val, cfg, policy_cfg.obs_size)
         def reset_all(keys, data):
             return shard_envs(jax.vmap((env.bind(data) if bindable else env).reset)(keys))
 
@@ -332,6 +340,8 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         live = s.updates >= cfg.normalizer_warmup
         keep = lambda new, old: jax.tree.map(lambda n, o: jp.where(live, n, o), new, old)
         params, opt_state = keep(params, (s.policy, s.value)), keep(opt_state, s.opt_state)
+        params = (jax.tree.map(lambda n, o: jp.where(s.updates >= cfg.policy_frozen_until, n, o), params[0],
+                               s.policy), params[1])
         metrics = {k: jp.mean(v) for k, v in infos.items()}
         metrics.update(reward=jp.mean(traj["episode_reward"]), done_frac=jp.mean(traj["done"]),
                        value=jp.mean(traj["value"]))
