@@ -354,9 +354,11 @@ def test_a_run_starts_from_a_shipped_checkpoint(tmp_path):
     assert _start_config(wide, tmp_path / "resumed", None).ppo.policy_frozen_until == 7
     # an export of a run held until 6 after a 5-update warm-up: its policy is that of update 6 - 5 = 1
     held8 = dataclasses.replace(run_cfg, ppo=dataclasses.replace(cfg, policy_frozen_until=6))
-    save_run(tmp_path / "held8", s, {**meta, "config": json.loads(json.dumps(dataclasses.asdict(held8)))})
-    assert json.loads((export_expert(tmp_path / "held8", tmp_path / "ship2", card="cpu (test)")
-                       / "manifest.json").read_text())["policy_updates"] == 1
+    save_run(tmp_path / "held8", s, {**meta, "config": json.loads(json.dumps(dataclasses.asdict(held8))),
+                                     "init_from": {"ppo_updates": 0, "train_wall_s": 100.0}})
+    m2 = json.loads((export_expert(tmp_path / "held8", tmp_path / "ship2", card="cpu (test)")
+                     / "manifest.json").read_text())
+    assert m2["policy_updates"] == 1 and m2["train_wall_s"] == 100.0  # the start's wall time, no log here
     assert json.loads((out / "manifest.json").read_text())["policy_updates"] == 2
     other = PolicyConfig(obs_size=4, action_size=2, hidden=(16,), activation="tanh")
     with pytest.raises(ValueError, match="hidden \\[8\\]"):

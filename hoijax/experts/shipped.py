@@ -112,6 +112,7 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
         title = f"{kind}: {updates} PPO updates, {env_steps / 1e6:.1f} M steps ({card})"
         plot_curve(rows, out_dir / "curve.png", title)
     wall = sum(r["env_steps_per_update"] / r["steps_per_s"] for r in _with_rate(rows))
+    wall += float((meta.get("init_from") or {}).get("train_wall_s") or 0.0)  # the shipped run it started from
     # a run that started from a shipped policy and held it (PPOConfig.policy_frozen_until) while its value fitted
     frozen = int(meta.get("config", {}).get("ppo", {}).get("policy_frozen_until", 0))
     warmup = int(meta.get("config", {}).get("value_warmup", 0))
@@ -121,6 +122,7 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                 "policy_updates": policy_updates,  # the update the policy last changed at (< ppo_updates: held)
                 "train_wall_s": round(float(wall), 1),
                 "clips": meta.get("clips", []), "run_config": meta.get("config", {}),
+                "init_from": meta.get("init_from"),
                 "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card,
                 "stored_dtype": str(np.dtype(store_dtype)),
                 "action": meta.get("config", {}).get("action", "absolute")}

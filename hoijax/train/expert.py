@@ -286,6 +286,13 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
         f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
             "policy": dataclasses.asdict(pcfg), "clips": list(clip_names)}
+    saved = checkpoint.meta_of(run_dir, "weights") or checkpoint.meta_of(run_dir, "ppo") or {}
+    if fresh and init is not None:  # what the run stands on, for the export's totals (experts.shipped)
+        m0 = json.loads((Path(init) / "manifest.json").read_text())
+        meta["init_from"] = {"path": str(init), **{k: m0.get(k) for k in ("ppo_updates", "env_steps",
+                                                                          "train_wall_s")}}
+    elif "init_from" in saved:
+        meta["init_from"] = saved["init_from"]
     lib, base_w = env.lib, np.asarray(env.lib.weight)
     hazard = sampling.load_hazard(run_dir / SAMPLING_FILE, list(clip_names)) if mining else None
 
