@@ -65,6 +65,8 @@ MINUTES ?= 60
 # a run dir with no checkpoint (and no resume point) starts from the shipped expert: policy, normaliser,
 # counters, hazards, and its value net where it holds one (else 50 value-only updates first)
 EXPERT_INIT ?= data/checkpoints/expert_full_body_cpu
+# 1e-5 until update 24,880; from there 1e-5 lost ground within 1,700 updates and 3e-6 held it (session 17)
+EXPERT_LR ?= 3e-6
 .devcarry/planner/corpus.npz:
 	$(MAKE) planner-pack
 expert-cpu: setup .devcarry/planner/corpus.npz
@@ -73,7 +75,7 @@ expert-cpu: setup .devcarry/planner/corpus.npz
 	  then mkdir -p $(EXPERT_RUN) && cp .devcarry/resume/$(notdir $(EXPERT_RUN))/* $(EXPERT_RUN)/; fi
 	XLA_FLAGS= $(BIN)/python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
 	  --run-dir $(EXPERT_RUN) --physics host --envs 64 --reset-pool 64 --clips $(EXPERT_CLIPS) \
-	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr 1e-5 --minutes $(MINUTES) \
+	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr $(EXPERT_LR) --minutes $(MINUTES) \
 	  --updates $(EXPERT_UPDATES) $(if $(wildcard $(EXPERT_INIT)/policy.msgpack),--init-from $(EXPERT_INIT)) \
 	  $(EXPERT_FLAGS)
 

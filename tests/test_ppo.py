@@ -355,10 +355,13 @@ def test_a_run_starts_from_a_shipped_checkpoint(tmp_path):
     # an export of a run held until 6 after a 5-update warm-up: its policy is that of update 6 - 5 = 1
     held8 = dataclasses.replace(run_cfg, ppo=dataclasses.replace(cfg, policy_frozen_until=6))
     save_run(tmp_path / "held8", s, {**meta, "config": json.loads(json.dumps(dataclasses.asdict(held8))),
-                                     "init_from": {"ppo_updates": 0, "train_wall_s": 100.0}})
+                                     "init_from": {"ppo_updates": 0, "env_steps": 640, "train_wall_s": 100.0}})
+    # its log counts on from the start's 640 steps: two updates of 32 steps at 16 steps/s, 2 s each
+    rows = [{"update": i, "env_steps": 640 + 32 * i, "steps_per_s": 16.0} for i in (1, 2)]
+    (tmp_path / "held8" / "log.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     m2 = json.loads((export_expert(tmp_path / "held8", tmp_path / "ship2", card="cpu (test)")
                      / "manifest.json").read_text())
-    assert m2["policy_updates"] == 1 and m2["train_wall_s"] == 100.0  # the start's wall time, no log here
+    assert m2["policy_updates"] == 1 and m2["train_wall_s"] == pytest.approx(104.0)
     assert json.loads((out / "manifest.json").read_text())["policy_updates"] == 2
     other = PolicyConfig(obs_size=4, action_size=2, hidden=(16,), activation="tanh")
     with pytest.raises(ValueError, match="hidden \\[8\\]"):

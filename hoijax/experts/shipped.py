@@ -65,9 +65,10 @@ def plot_curve(rows: list[dict], path: Path, title: str) -> None:
     write_bytes(path, buf.getvalue())
 
 
-def _with_rate(rows: list[dict]) -> list[dict]:
-    """Log rows with the env steps each update simulated (the difference of the running count)."""
-    out, prev = [], 0
+def _with_rate(rows: list[dict], start_steps: int = 0) -> list[dict]:
+    """Log rows with the env steps each update simulated (the difference of the running count, which
+    stood at start_steps before the first row: a run started from a shipped checkpoint counts on from it)."""
+    out, prev = [], start_steps
     for r in rows:
         n = r["env_steps"] - prev
         prev = r["env_steps"]
@@ -111,8 +112,10 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     if rows:
         title = f"{kind}: {updates} PPO updates, {env_steps / 1e6:.1f} M steps ({card})"
         plot_curve(rows, out_dir / "curve.png", title)
-    wall = sum(r["env_steps_per_update"] / r["steps_per_s"] for r in _with_rate(rows))
-    wall += float((meta.get("init_from") or {}).get("train_wall_s") or 0.0)  # the shipped run it started from
+    start = meta.get("init_from") or {}  # the shipped run this one started from: its steps and wall time
+    rated = _with_rate(rows, int(start.get("env_steps") or 0))
+    wall = sum(r["env_steps_per_update"] / r["steps_per_s"] for r in rated)
+    wall += float(start.get("train_wall_s") or 0.0)
     # a run that started from a shipped policy and held it (PPOConfig.policy_frozen_until) while its value fitted
     frozen = int(meta.get("config", {}).get("ppo", {}).get("policy_frozen_until", 0))
     warmup = int(meta.get("config", {}).get("value_warmup", 0))
