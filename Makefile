@@ -95,7 +95,7 @@ gpu-wheels:
 	  -d .whl $(GPU_WHEELS)
 	$(PY) experiments/slim_wheels.py .whl
 
-# Everything a GPU call carries (all git-ignored; a fresh clone rebuilds it, ~25 min on 2 cores): wheels, the
+# Everything a GPU call carries (all git-ignored; a fresh clone rebuilds it, ~4 min on 2 cores): wheels, the
 # planner's corpus pack and prior, the HOI experts' clip packs, two object folders and their convex hulls.
 gpu-carry: gpu-wheels planner-pack
 	mkdir -p .devcarry/data/objects .devcarry/expert
