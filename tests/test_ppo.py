@@ -295,20 +295,22 @@ def test_clip_counts_and_new_library_weights_take_effect_without_a_new_env():
 
 
 def test_policy_frozen_until_holds_the_policy_while_the_value_learns():
-    """policy_frozen_until 3: updates 1-3 (s.updates 0-2) move the value only; the next one moves the policy."""
+    """policy_frozen_until 3: updates 1-3 (s.updates 0-2) move the value only, not the policy or the
+    observation normaliser (what the policy acts with); the next one moves both."""
     pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
     cfg = PPOConfig(num_envs=8, horizon=4, num_epochs=1, num_minibatches=1, learning_rate=1e-2, value_hidden=(8,),
                     normalizer_warmup=0, policy_frozen_until=3)
     init, update = make_ppo(Reach2D(), pcfg, cfg)
     s = init(jax.random.PRNGKey(4))
-    p0 = jax.tree.leaves(s.policy)
+    same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+    p0, n0 = s.policy, s.norm
     for _ in range(3):
-        v_before = jax.tree.leaves(s.value)
+        v_before = s.value
         s, _ = update(s)
-        assert all(np.array_equal(a, b) for a, b in zip(p0, jax.tree.leaves(s.policy), strict=True))
-        assert not all(np.array_equal(a, b) for a, b in zip(v_before, jax.tree.leaves(s.value), strict=True))
+        assert same(p0, s.policy) and same(n0, s.norm)
+        assert not same(v_before, s.value)
     s, _ = update(s)
-    assert not all(np.array_equal(a, b) for a, b in zip(p0, jax.tree.leaves(s.policy), strict=True))
+    assert not same(p0, s.policy) and not same(n0, s.norm)
 
 
 def test_a_run_starts_from_a_shipped_checkpoint(tmp_path):

@@ -57,8 +57,9 @@ class PPOConfig:
     # the first rollout is otherwise normalised by the initial statistics (mean 0, var 1), and the first
     # gradient steps on raw observations moved the mean action by ~0.3 (KL ~1e3 at log-std -2.9, H100 run)
     normalizer_warmup: int = 1
-    # the update count before which the policy is held (value and normaliser still learn): a run started
-    # from a shipped policy without its value net first fits a value to that policy (train.expert.init_from)
+    # the update count before which the policy and the observation normaliser are held (the value learns):
+    # a run started from a shipped policy without its value net first fits a value to that policy
+    # (train.expert.init_from), and the policy it acts with stays the one that was shipped and evaluated
     policy_frozen_until: int = 0
     max_grad_norm: float = 1.0  # clips the policy's and the value's gradient each to this global norm
     bounds_loss_coef: float = 10.0  # rl_games' bound loss (PHC, InterMimic): sum of relu(|mu| - 1)^2
@@ -340,8 +341,9 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         live = s.updates >= cfg.normalizer_warmup
         keep = lambda new, old: jax.tree.map(lambda n, o: jp.where(live, n, o), new, old)
         params, opt_state = keep(params, (s.policy, s.value)), keep(opt_state, s.opt_state)
-        params = (jax.tree.map(lambda n, o: jp.where(s.updates >= cfg.policy_frozen_until, n, o), params[0],
-                               s.policy), params[1])
+        held = s.updates < cfg.policy_frozen_until
+        hold = lambda new, old: jax.tree.map(lambda n, o: jp.where(held, o, n), new, old)
+        params, norm = (hold(params[0], s.policy), params[1]), hold(norm, s.norm)
         metrics = {k: jp.mean(v) for k, v in infos.items()}
         metrics.update(reward=jp.mean(traj["episode_reward"]), done_frac=jp.mean(traj["done"]),
                        value=jp.mean(traj["value"]))
