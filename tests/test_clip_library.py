@@ -123,3 +123,15 @@ def test_sample_start_respects_weights_and_duration():
     ids, ts = jax.vmap(lambda k: sample_start(lib, k, 0.5))(jax.random.split(jax.random.PRNGKey(0), 64))
     assert (np.asarray(ids) == 1).all()
     assert (np.asarray(ts) >= 0).all() and (np.asarray(ts) <= 2.0 - 0.5 + 1e-6).all()
+    assert (np.asarray(ts) > 0).all()  # uniform times never land on frame 0 exactly
+
+
+def test_sample_start_draws_the_first_frame_at_its_share():
+    lib = build_library([_toy(31), _toy(61)], fitted_skeleton().offsets)
+    keys = jax.random.split(jax.random.PRNGKey(1), 2000)
+    _, ts = jax.vmap(lambda k: sample_start(lib, k, 0.5, 0.25))(keys)
+    at_zero = np.asarray(ts) == 0.0
+    assert 0.21 < at_zero.mean() < 0.29  # 0.25 +- 4.5 sigma of 2000 draws
+    assert np.asarray(ts)[~at_zero].std() > 0.2  # the rest stay spread over the clip
+    _, all_first = jax.vmap(lambda k: sample_start(lib, k, 0.5, 1.0))(keys[:16])
+    assert (np.asarray(all_first) == 0.0).all()

@@ -302,7 +302,8 @@ def test_policy_frozen_until_holds_the_policy_while_the_value_learns():
                     normalizer_warmup=0, policy_frozen_until=3)
     init, update = make_ppo(Reach2D(), pcfg, cfg)
     s = init(jax.random.PRNGKey(4))
-    same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+    leaves = jax.tree.leaves
+    same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(leaves(a), leaves(b), strict=True))
     p0, n0 = s.policy, s.norm
     for _ in range(3):
         v_before = s.value

@@ -101,9 +101,11 @@ def reference_at(lib: MotionLibrary, clip_id, t) -> dict[str, jax.Array]:
     }
 
 
-def sample_start(lib: MotionLibrary, key: jax.Array, min_remaining: float = 0.0):
-    """(clip_id, start time) for reference state initialisation: clip by weight, time uniform."""
-    k1, k2 = jax.random.split(key)
+def sample_start(lib: MotionLibrary, key: jax.Array, min_remaining: float = 0.0, first_frame: float = 0.0):
+    """(clip_id, start time) for reference state initialisation: clip by weight, time uniform, or the clip's
+    first frame with probability `first_frame` (where an evaluation and a plan start every clip)."""
+    k1, k2, k3 = jax.random.split(key, 3)
     clip_id = jax.random.choice(k1, lib.num_clips, p=lib.weight)
     span = jp.maximum(lib.duration(clip_id) - min_remaining, 0.0)
-    return clip_id, jax.random.uniform(k2, ()) * span
+    t0 = jax.random.uniform(k2, ()) * span
+    return clip_id, jp.where(jax.random.uniform(k3, ()) < first_frame, 0.0, t0)

@@ -39,6 +39,9 @@ class HOIConfig:
     reward: R.HOIRewardConfig = R.HOIRewardConfig()
     termination: TM.HOITerminationConfig = TM.HOITerminationConfig()
     min_remaining_s: float = 0.5  # RSI never starts closer than this to a clip's end
+    # share of RSI starts at a clip's first frame: uniform times rarely draw it, and it is where the
+    # evaluation and the composer's plans start every clip
+    first_frame_prob: float = 0.0
     num_points: int = 256  # object surface samples used by the interaction terms (farthest-point subset)
     action: ActionConfig = ActionConfig()
 

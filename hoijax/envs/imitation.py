@@ -61,6 +61,9 @@ class ImitationConfig:
     reward: R.FullBodyRewardConfig = R.FullBodyRewardConfig()
     termination: TM.FullBodyTerminationConfig = TM.FullBodyTerminationConfig()
     min_remaining_s: float = 0.5  # RSI never starts closer than this to a clip's end
+    # share of RSI starts at a clip's first frame: uniform times rarely draw it, and it is where the
+    # evaluation and the composer's plans start every clip
+    first_frame_prob: float = 0.0
     action: ActionConfig = ActionConfig()
 
 
@@ -88,7 +91,7 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
     def reset(self, rng: jax.Array) -> State:
         """Reference state initialisation at a random (clip, time)."""
         k_start, k_next = jax.random.split(rng)
-        clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s)
+        clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s, self.cfg.first_frame_prob)
         return self.reset_at(clip, t0, k_next)
 
     def _init_reference_targets(self, action: ActionConfig) -> None:

@@ -84,9 +84,10 @@ class ExpertRunConfig:
     # a start from a shipped checkpoint without a value net (of these widths) holds the policy this many
     # updates while a fresh value net is fitted to it (PPOConfig.policy_frozen_until)
     value_warmup: int = 50
+    first_frame_prob: float = 0.0  # share of starts at a clip's first frame (ImitationConfig.first_frame_prob)
 
 
-def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute"):
+def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0):
     from hoijax.assets.humanoid import HumanoidConfig
     from hoijax.assets.scene import SceneConfig
     from hoijax.envs.core import EnvConfig
@@ -94,7 +95,7 @@ def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute")
 
     scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=hands))
     return ImitationEnv(lib, ImitationConfig(env=EnvConfig(object_name=None, scene=scene),
-                                             action=ActionConfig(mode=action)))
+                                             action=ActionConfig(mode=action), first_frame_prob=first_frame_prob))
 
 
 def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "train",
@@ -124,12 +125,13 @@ def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "t
     return clips
 
 
-def make_hoi_env(lib: MotionLibrary, object_name: str, action: str = "absolute"):
+def make_hoi_env(lib: MotionLibrary, object_name: str, action: str = "absolute", first_frame_prob: float = 0.0):
     from hoijax.envs.core import EnvConfig
     from hoijax.envs.hoi import HOIConfig, HOIImitationEnv
     from hoijax.envs.imitation import ActionConfig
 
-    cfg = HOIConfig(env=EnvConfig(object_name=object_name), action=ActionConfig(mode=action))
+    cfg = HOIConfig(env=EnvConfig(object_name=object_name), action=ActionConfig(mode=action),
+                    first_frame_prob=first_frame_prob)
     return HOIImitationEnv(lib, cfg)
 
 
@@ -165,7 +167,7 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
         clips = [c for c in clips if any(w in c.name for w in include)]
         if not clips:
             raise ValueError(f"no training clip of {corpus} matches {list(include)}")
-    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action)
+    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action, cfg.first_frame_prob)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
                         t_build, init)
 
@@ -184,7 +186,8 @@ def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig 
     clips = [c for c in load_clip_pack(pack) if c.object_name == object_name]
     if not clips:
         raise ValueError(f"pack {pack} holds no clips of object {object_name!r}")
-    env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name, cfg.action)
+    env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name, cfg.action,
+                       cfg.first_frame_prob)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, f"hoi_{object_name}", updates, minutes, seed,
                         log, mesh, t_build, init)
 
