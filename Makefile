@@ -67,6 +67,9 @@ MINUTES ?= 60
 EXPERT_INIT ?= data/checkpoints/expert_full_body_cpu
 # 1e-5 until update 24,880; from there 1e-5 lost ground within 1,700 updates and 3e-6 held it (session 17)
 EXPERT_LR ?= 3e-6
+# keep numbered weights every this many updates (~13 min on 2 cores): checkpoints of one run differ by
+# several clips, so the best is picked by evaluation afterwards (runs/<run>/kept/update_<n>/)
+EXPERT_KEEP ?= 500
 .devcarry/planner/corpus.npz:
 	$(MAKE) planner-pack
 expert-cpu: setup .devcarry/planner/corpus.npz
@@ -75,7 +78,7 @@ expert-cpu: setup .devcarry/planner/corpus.npz
 	  then mkdir -p $(EXPERT_RUN) && cp .devcarry/resume/$(notdir $(EXPERT_RUN))/* $(EXPERT_RUN)/; fi
 	XLA_FLAGS= $(BIN)/python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
 	  --run-dir $(EXPERT_RUN) --physics host --envs 64 --reset-pool 64 --clips $(EXPERT_CLIPS) \
-	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr $(EXPERT_LR) --minutes $(MINUTES) \
+	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr $(EXPERT_LR) --minutes $(MINUTES) --keep-every $(EXPERT_KEEP) \
 	  --updates $(EXPERT_UPDATES) $(if $(wildcard $(EXPERT_INIT)/policy.msgpack),--init-from $(EXPERT_INIT)) \
 	  $(EXPERT_FLAGS)
 

@@ -93,6 +93,8 @@ def main(argv=None) -> int:
                    help="updates that fit only the value net when --init-from holds none of these widths")
     p.add_argument("--first-frame", type=float, default=0.0,
                    help="share of starts at a clip's first frame (the rest: uniform in time; 0: all uniform)")
+    p.add_argument("--keep-every", type=int, default=0,
+                   help="also keep the weights every N updates in <run-dir>/kept/update_<N>/ (0: off)")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
@@ -121,7 +123,7 @@ def main(argv=None) -> int:
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
-                          value_warmup=a.value_warmup, first_frame_prob=a.first_frame)
+                          value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every)
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":

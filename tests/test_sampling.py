@@ -65,3 +65,30 @@ def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
     train_expert(tmp_path, env, ["a", "b"], cfg, "toy", updates=4, minutes=None, log=lambda m: None)
     log = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert [r["update"] for r in log] == [1, 2, 3, 4] and log[3]["clip_weight_max"] == pytest.approx(0.9)
+
+
+def test_the_trainer_keeps_numbered_weights_that_export_like_a_run(tmp_path):
+    import json
+
+    from hoijax.body.skeleton import fitted_skeleton
+    from hoijax.data.clip import from_arrays
+    from hoijax.data.library import build_library, sample_start
+    from hoijax.experts.shipped import export_expert
+    from hoijax.train.expert import SAMPLING_FILE, ExpertRunConfig, train_expert
+    from hoijax.train.ppo import PPOConfig
+
+    T = 8
+    clip = lambda n: from_arrays(n, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
+    env = TwoClips(build_library([clip("a"), clip("b")], fitted_skeleton().offsets),
+                   lambda lib, key: sample_start(lib, key)[0])
+    ppo = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
+    cfg = ExpertRunConfig(ppo=ppo, hidden=(4,), failure_sampling=0.8, ckpt_every=100, keep_every=2)
+    train_expert(tmp_path, env, ["a", "b"], cfg, "full_body", updates=5, minutes=None, log=lambda m: None)
+    kept = sorted(p.name for p in (tmp_path / "kept").iterdir())
+    assert kept == ["update_0000002", "update_0000004"]
+    k2 = tmp_path / "kept" / "update_0000002"
+    assert json.loads((k2 / "weights.index.json").read_text())["meta"]["updates"] == 2
+    assert [json.loads(x)["update"] for x in (k2 / "log.jsonl").read_text().splitlines()] == [1, 2]
+    assert json.loads((k2 / SAMPLING_FILE).read_text())["b"]["hazard"] == 1.0
+    export_expert(k2, tmp_path / "ship", "test card")
+    assert json.loads((tmp_path / "ship" / "manifest.json").read_text())["ppo_updates"] == 2

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import shutil
 import time
 import zlib
 from pathlib import Path
@@ -85,6 +87,10 @@ class ExpertRunConfig:
     # updates while a fresh value net is fitted to it (PPOConfig.policy_frozen_until)
     value_warmup: int = 50
     first_frame_prob: float = 0.0  # share of starts at a clip's first frame (ImitationConfig.first_frame_prob)
+    # every this many updates the weights are also kept in <run_dir>/kept/update_<n>/ (rl_games' and PHC's
+    # numbered checkpoints): evaluations of one run swing by several clips between checkpoints, so the
+    # best one is picked afterwards (`train_expert.py export --run-dir <run_dir>/kept/update_<n>`); 0: off
+    keep_every: int = 0
 
 
 def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0):
@@ -143,6 +149,21 @@ def _weights(s: PPOState) -> dict:
 
 def _saved(s: PPOState) -> dict:
     return {**_weights(s), "opt_state": s.opt_state}
+
+
+def keep_weights(run_dir: Path, s: PPOState, meta: dict) -> Path:
+    """A numbered copy of the run's weights, log so far and clip sampling (ExpertRunConfig.keep_every), in a
+    folder `export_expert` reads like a run dir; written to a temp folder, then renamed."""
+    dest = run_dir / "kept" / f"update_{int(s.updates):07d}"
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    checkpoint.save(tmp, "weights", _weights(s), {**meta, "updates": int(s.updates)})
+    for name in ("log.jsonl", SAMPLING_FILE):
+        if (run_dir / name).exists():
+            shutil.copyfile(run_dir / name, tmp / name)
+    shutil.rmtree(dest, ignore_errors=True)
+    os.replace(tmp, dest)
+    return dest
 
 
 def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
@@ -299,10 +320,13 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     lib, base_w = env.lib, np.asarray(env.lib.weight)
     hazard = sampling.load_hazard(run_dir / SAMPLING_FILE, list(clip_names)) if mining else None
 
-    def save():
-        save_run(run_dir, s, meta)
+    def save_hazards():
         if mining:
             sampling.save_sampling(run_dir / SAMPLING_FILE, list(clip_names), hazard, np.asarray(lib.weight))
+
+    def save():
+        save_run(run_dir, s, meta)
+        save_hazards()
 
     t0 = last = time.perf_counter()
     with open(run_dir / "log.jsonl", "a") as logf:
@@ -329,6 +353,9 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
                 log(f"[expert] {json.dumps(row)}")
             if int(s.updates) % cfg.ckpt_every == 0 and writer:
                 save()
+            if cfg.keep_every and int(s.updates) % cfg.keep_every == 0 and writer:
+                save_hazards()  # the kept folder carries the hazards of this update
+                log(f"[expert] kept {keep_weights(run_dir, s, meta)}")
             # process 0 decides (its clock, its STOP file) and every process follows
             out_of_time = minutes is not None and now - t0 > 60 * minutes
             if agreed(writer and (out_of_time or checkpoint.stop_requested(run_dir))):
