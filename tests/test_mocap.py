@@ -72,6 +72,43 @@ def test_deepmimic_run_retargets_onto_our_body(body, data_root):
     np.testing.assert_allclose(fingers, np.broadcast_to(retarget.relaxed_hand_dof(), fingers.shape), atol=1e-6)
 
 
+def test_close_loop_ramps_the_wrap_gap_out_over_the_last_frames():
+    from hoijax.body import rotations as rot
+    from hoijax.data.clip import from_arrays
+    from hoijax.data.deepmimic import close_loop
+
+    T, n = 10, 4
+    dof = np.zeros((T, 153), np.float32)
+    dof[:, 5] = np.linspace(0.0, 0.9, T)  # ends 0.9 rad from its start
+    dof[:, 7] = 3.0
+    dof[-1, 7] = -3.1  # a gap across the +-pi wrap: 0.18 rad, not 6.1
+    yaw = lambda a: np.array([np.cos(a / 2), 0, 0, np.sin(a / 2)])
+    tilt = np.asarray(rot.quat_from_axis_angle(np.array([1.0, 0, 0]), np.array(0.2)))
+    quat = np.tile(yaw(0.0), (T, 1))
+    quat[-1] = np.asarray(rot.quat_mul(yaw(0.3), tilt))  # heading +0.3 (kept) and a 0.2 rad roll (closed)
+    pos = np.stack([np.linspace(0, 1, T), np.zeros(T), np.full(T, 0.9)], 1)
+    pos[-1, 2] = 0.8
+    c = close_loop(from_arrays("toy", 30.0, pos, quat, dof), frames=n)
+    d = np.asarray(c.dof)
+    np.testing.assert_allclose(d[:T - n], dof[:T - n], atol=1e-7)  # frames before the ramp are untouched
+    np.testing.assert_allclose(d[T - n:, 5], dof[T - n:, 5] - 0.9 * np.arange(1, n + 1) / n, atol=1e-6)
+    assert rot.wrap_angle(d[-1, 7] - d[0, 7]) == pytest.approx(0.0, abs=1e-5)
+    assert abs(d[-2, 7] - d[-3, 7]) < 0.1  # ramped by the wrapped gap
+    np.testing.assert_allclose(c.root_pos[-1], [1.0, 0.0, 0.9], atol=1e-6)  # height closed, travel kept
+    np.testing.assert_allclose(abs(np.dot(c.root_quat[-1], yaw(0.3))), 1.0, atol=1e-6)  # heading kept, tilt gone
+    with pytest.raises(ValueError, match="frames must be in"):
+        close_loop(c, frames=T)
+
+
+def test_deepmimic_run_chains_without_a_jump_at_its_seams(body, data_root):
+    off, geoms = body
+    steps = lambda c: np.abs(np.diff(np.unwrap(np.asarray(c.dof), axis=0), axis=0)).max(1)
+    raw, closed = (steps(load_deepmimic("run", off, geoms, cycles=3, loop_blend=b)) for b in (0, 6))
+    # a cycle is 24 frames: seams after frames 24 and 48; the raw loop misses its start by 0.38 rad
+    assert raw[24] > 0.7 and raw[48] > 0.7
+    assert closed[24] < 0.45 and closed[48] < 0.45 and closed.max() < 0.6  # the rest is the source's own
+
+
 @pytest.mark.parametrize("name", ["crawl", "roll"])
 def test_deepmimic_knees_past_90_degrees_keep_one_hinge_branch(name, body, data_root):
     # both bend knees and hips past 90 deg; before hinge continuity they had 4 and 9 frames of such jumps

@@ -5,7 +5,10 @@ Row: duration, root pos (3), root quat (w, x, y, z), chest, neck, right hip (qua
 DeepMimic's axes are x forward, y up, z right; hoijax's are x forward, y left, z up.
 Chest rotation is spread evenly over Torso/Spine/Chest, knee and elbow hinges map onto their lateral
 axis, the arms' rest pose (hanging down) is aligned to our T-pose, hands take the relaxed mean pose.
-Looping clips (`"Loop": "wrap"`) can be chained, carrying root displacement and heading.
+Looping clips (`"Loop": "wrap"`) can be chained, carrying root displacement and heading. A wrap clip's last
+frame should repeat its first; DeepMimic's run misses by up to 0.38 rad in a hinge (R_Shoulder_z), which a
+chain turns into a pose jump of twice a normal frame's at every seam. `close_loop` (opt-in: `loop_blend`)
+ramps that gap out over the cycle's last frames; it moves standing feet where a cycle ends in stance (jump).
 humanoid3d has one foot box and no toe joint, and its own feet sink up to 6.8 cm at heel strike (run);
 `retarget.floor_feet` bends our toe and lifts the leg (two-bone IK, foot orientation kept) so no sole goes
 below z = 0, and lowers slow feet floating up to 5-10 cm (the take-off crouch) onto the floor.
@@ -97,12 +100,39 @@ def parse_frames(frames: np.ndarray, leg_length: float) -> dict[str, np.ndarray]
     return {"root_pos": root_pos, "root_quat": np.asarray(rot.mat_to_quat(np.asarray(R_root))), "dof": dof}
 
 
+def _yaw(q: np.ndarray) -> np.ndarray:
+    """Heading (rad about z) of (..., 4) wxyz quaternions."""
+    w, x, y, z = (q[..., i] for i in range(4))
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y ** 2 + z ** 2))
+
+
+def close_loop(clip: MotionClip, frames: int = 6) -> MotionClip:
+    """A wrap clip whose last frame repeats its first: the gap (hinge angles, root height, root tilt; the
+    heading change and planar travel of a cycle stay) is added to the last `frames` frames with weights
+    1/frames ... 1, the rest is left as it was."""
+    T = clip.num_frames
+    if not 1 <= frames < T:
+        raise ValueError(f"close_loop frames must be in [1, {T - 1}] for a {T}-frame clip, got {frames}")
+    w = np.zeros(T, np.float64)
+    w[T - frames:] = np.arange(1, frames + 1) / frames
+    dof = np.asarray(clip.dof, np.float64)
+    dof = dof + w[:, None] * rot.wrap_angle(dof[0] - dof[-1])[None]
+    pos = np.asarray(clip.root_pos, np.float64).copy()
+    pos[:, 2] += w * (pos[0, 2] - pos[-1, 2])
+    q = np.asarray(clip.root_quat, np.float64)
+    dyaw = _yaw(q[-1]) - _yaw(q[0])
+    target = np.asarray(rot.quat_mul(np.array([np.cos(dyaw / 2), 0, 0, np.sin(dyaw / 2)]), q[0]))
+    gap = np.asarray(rot.quat_to_axis_angle(rot.quat_mul(target, rot.quat_conj(q[-1]))))  # world frame
+    q = np.asarray(rot.quat_mul(rot.axis_angle_to_quat(w[:, None] * gap[None]), q))
+    return clip.replace(root_pos=pos.astype(np.float32), root_quat=q.astype(np.float32),
+                        dof=dof.astype(np.float32))
+
+
 def chain_cycles(clip: MotionClip, cycles: int) -> MotionClip:
     """Repeat a looping clip, each cycle starting where the last ended (planar position and heading)."""
     if cycles <= 1:
         return clip
-    yaw = lambda q: np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
-    dyaw = yaw(np.asarray(clip.root_quat)[-1]) - yaw(np.asarray(clip.root_quat)[0])
+    dyaw = _yaw(np.asarray(clip.root_quat)[-1]) - _yaw(np.asarray(clip.root_quat)[0])
     planar = np.array([1.0, 1.0, 0.0], np.float32)
     parts = [clip]
     for _ in range(cycles - 1):
@@ -120,8 +150,10 @@ def chain_cycles(clip: MotionClip, cycles: int) -> MotionClip:
 
 
 def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cycles: int = 1,
-                   fps: float = 30.0, floor: bool = True) -> MotionClip:
-    """humanoid3d_<name>.txt as a clip on our body, resampled to fps, ground-aligned, soles kept above z = 0."""
+                   fps: float = 30.0, floor: bool = True, loop_blend: int = 0) -> MotionClip:
+    """humanoid3d_<name>.txt as a clip on our body, resampled to fps, ground-aligned, soles kept above z = 0.
+    A wrap clip chained to `cycles` is first closed over its last `loop_blend` source frames (0: not; the
+    corpus does not, docs/EXPERTS.md says why)."""
     path = deepmimic_dir(root) / f"humanoid3d_{name}.txt"
     if not path.exists():
         raise FileNotFoundError(f"DeepMimic clip {path} not found")
@@ -135,6 +167,6 @@ def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cy
     clip = from_arrays(f"deepmimic_{name}", src_fps, p["root_pos"], p["root_quat"], p["dof"],
                        text=TEXTS.get(name, f"a person does {name.replace('_', ' ')}"))
     if doc.get("Loop") == "wrap" and cycles > 1:
-        clip = chain_cycles(clip, cycles)
+        clip = chain_cycles(close_loop(clip, loop_blend) if loop_blend else clip, cycles)
     clip = retarget.ground_align(resample(clip, fps), offsets, table_geoms)
     return floor_feet(clip, offsets, table_geoms) if floor else clip
