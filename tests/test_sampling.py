@@ -38,13 +38,12 @@ def test_sampling_file_round_trip(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
-    import json
-
+def _two_clip_run(**run):
+    """TwoClips ('a' never fails, 'b' fails every step) on 8-frame clips, and a tiny failure-sampling run."""
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.clip import from_arrays
     from hoijax.data.library import build_library, sample_start
-    from hoijax.train.expert import SAMPLING_FILE, ExpertRunConfig, train_expert
+    from hoijax.train.expert import ExpertRunConfig
     from hoijax.train.ppo import PPOConfig
 
     T = 8
@@ -52,7 +51,15 @@ def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
     env = TwoClips(build_library([clip("a"), clip("b")], fitted_skeleton().offsets),
                    lambda lib, key: sample_start(lib, key)[0])
     ppo = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
-    cfg = ExpertRunConfig(ppo=ppo, hidden=(4,), failure_sampling=0.8, ckpt_every=100)
+    return env, ExpertRunConfig(ppo=ppo, hidden=(4,), failure_sampling=0.8, ckpt_every=100, **run)
+
+
+def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
+    import json
+
+    from hoijax.train.expert import SAMPLING_FILE, train_expert
+
+    env, cfg = _two_clip_run()
     train_expert(tmp_path, env, ["a", "b"], cfg, "toy", updates=3, minutes=None, log=lambda m: None)
     rows = {n: r for n, r in json.loads((tmp_path / SAMPLING_FILE).read_text()).items()}
     # hazard per step: 'a' never fails, 'b' fails every step; weight b = 0.2 * 0.5 + 0.8 * 1
@@ -70,19 +77,10 @@ def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
 def test_the_trainer_keeps_numbered_weights_that_export_like_a_run(tmp_path):
     import json
 
-    from hoijax.body.skeleton import fitted_skeleton
-    from hoijax.data.clip import from_arrays
-    from hoijax.data.library import build_library, sample_start
     from hoijax.experts.shipped import export_expert
-    from hoijax.train.expert import SAMPLING_FILE, ExpertRunConfig, train_expert
-    from hoijax.train.ppo import PPOConfig
+    from hoijax.train.expert import SAMPLING_FILE, train_expert
 
-    T = 8
-    clip = lambda n: from_arrays(n, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
-    env = TwoClips(build_library([clip("a"), clip("b")], fitted_skeleton().offsets),
-                   lambda lib, key: sample_start(lib, key)[0])
-    ppo = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
-    cfg = ExpertRunConfig(ppo=ppo, hidden=(4,), failure_sampling=0.8, ckpt_every=100, keep_every=2)
+    env, cfg = _two_clip_run(keep_every=2)
     train_expert(tmp_path, env, ["a", "b"], cfg, "full_body", updates=5, minutes=None, log=lambda m: None)
     kept = sorted(p.name for p in (tmp_path / "kept").iterdir())
     assert kept == ["update_0000002", "update_0000004"]
