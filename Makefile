@@ -78,8 +78,8 @@ expert-cpu: setup .devcarry/planner/corpus.npz
 	  then mkdir -p $(EXPERT_RUN) && cp .devcarry/resume/$(notdir $(EXPERT_RUN))/* $(EXPERT_RUN)/; fi
 	XLA_FLAGS= $(BIN)/python experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
 	  --run-dir $(EXPERT_RUN) --physics host --envs 64 --reset-pool 64 --clips $(EXPERT_CLIPS) \
-	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr $(EXPERT_LR) --minutes $(MINUTES) --keep-every $(EXPERT_KEEP) \
-	  --updates $(EXPERT_UPDATES) $(if $(wildcard $(EXPERT_INIT)/policy.msgpack),--init-from $(EXPERT_INIT)) \
+	  --action residual --hidden 512,512,256 --value-hidden 512,256 --lr $(EXPERT_LR) --minutes $(MINUTES) \
+	  --keep-every $(EXPERT_KEEP) --updates $(EXPERT_UPDATES) $(if $(wildcard $(EXPERT_INIT)/policy.msgpack),--init-from $(EXPERT_INIT)) \
 	  $(EXPERT_FLAGS)
 
 fit-skeleton: setup
