@@ -93,6 +93,9 @@ def main(argv=None) -> int:
                    help="updates that fit only the value net when --init-from holds none of these widths")
     p.add_argument("--first-frame", type=float, default=0.0,
                    help="share of starts at a clip's first frame (the rest: uniform in time; 0: all uniform)")
+    p.add_argument("--start-noise", default="0,0,0", metavar="ANGLE,ANGLE_VEL,ROOT_VEL",
+                   help="std of Gaussian noise on training starts: hinge angles (rad), hinge velocities "
+                        "(rad/s), root velocity (m/s) (StartNoise)")
     p.add_argument("--keep-every", type=int, default=0,
                    help="also keep the weights every N updates in <run-dir>/kept/update_<N>/ (0: off)")
     p.add_argument("--epochs", type=int, default=5)
@@ -112,10 +115,21 @@ def main(argv=None) -> int:
 
         jax.distributed.initialize(coordinator_address=a.coordinator, num_processes=a.num_processes,
                                    process_id=a.process_id)
+    from hoijax.envs.core import StartNoise
     from hoijax.train.expert import ExpertRunConfig, train_full_body, train_hoi
     from hoijax.train.ppo import PPOConfig
 
     widths = lambda v: tuple(int(x) for x in v.split(","))
+
+    def start_noise(v: str, p) -> StartNoise:
+        parts = v.split(",")
+        if len(parts) != 3:
+            p.error(f"--start-noise {v!r}: expected three numbers ANGLE,ANGLE_VEL,ROOT_VEL")
+        try:
+            return StartNoise(*(float(x) for x in parts))
+        except ValueError as e:
+            p.error(f"--start-noise {v!r}: {e}")
+
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
                               num_epochs=a.epochs, reset_pool=a.reset_pool, value_hidden=widths(a.value_hidden),
                               kl_threshold=a.kl_threshold,
@@ -123,7 +137,8 @@ def main(argv=None) -> int:
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
-                          value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every)
+                          value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every,
+                          start_noise=start_noise(a.start_noise, p))
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":

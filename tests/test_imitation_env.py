@@ -50,6 +50,38 @@ def test_reference_state_init_matches_the_reference(env_and_lib):
         ImitationEnv(lib.replace(fps=60.0), env.cfg, env.mj_model)
 
 
+def test_start_noise_perturbs_training_starts_only(env_and_lib, monkeypatch):
+    """StartNoise: hinge angles, hinge velocities and root velocity get Gaussian noise of the given std on
+    `reset` (training); `reset_at` without a key (evaluation) and the root pose stay exact."""
+    import dataclasses
+
+    from hoijax.envs.core import StartNoise
+
+    env, lib = env_and_lib
+    noise = StartNoise(angle=0.05, angle_vel=0.5, root_vel=0.2)
+    noisy = ImitationEnv(lib, dataclasses.replace(env.cfg, start_noise=noise), env.mj_model)
+    ref = reference_at(lib, jp.asarray(0, jp.int32), jp.asarray(0.7, jp.float32))
+    q0, v0 = (np.asarray(x) for x in env.reference_qpos_qvel(ref))
+    q, v = (np.asarray(x) for x in jax.jit(noisy.start_qpos_qvel)(ref, jax.random.PRNGKey(0)))
+    dq, dv = q[noisy._qdof] - q0[noisy._qdof], v[noisy._vdof] - v0[noisy._vdof]
+    n = len(dq)  # 153 hinges: the sample std is within 4.5 / sqrt(2 n) of the asked std
+    for got, want in ((dq, 0.05), (dv, 0.5)):
+        assert abs(got.std() / want - 1) < 4.5 / np.sqrt(2 * n) and abs(got.mean()) < 4.5 * want / np.sqrt(n)
+    np.testing.assert_array_equal(q[:7], q0[:7])  # root pose exact
+    assert 0 < np.abs(v[:3] - v0[:3]).max() < 5 * 0.2 and np.array_equal(v[3:6], v0[3:6])
+    q_none, v_none = (np.asarray(x) for x in noisy.start_qpos_qvel(ref, None))
+    np.testing.assert_array_equal(q_none, q0)
+    np.testing.assert_array_equal(v_none, v0)
+    # `reset` hands a noise key to `reset_at` only when the config has noise
+    seen = {}
+    for e, name in ((noisy, "noisy"), (env, "exact")):
+        monkeypatch.setattr(e, "reset_at", lambda c, t0, k, nk, name=name: seen.__setitem__(name, nk))
+        e.reset(jax.random.PRNGKey(1))
+    assert seen["noisy"] is not None and seen["exact"] is None
+    with pytest.raises(ValueError, match="StartNoise.angle = -0.1"):
+        StartNoise(angle=-0.1)
+
+
 def test_residual_actions_start_from_the_led_reference(env_and_lib):
     """ActionConfig 'residual': a = 0 gives the reference's next pose led by kd/kp x its joint velocity."""
     import dataclasses

@@ -48,6 +48,37 @@ class EnvConfig:
     object_pos: tuple[float, float, float] = (0.8, 0.0, 0.0)  # object placed in front, on the floor
 
 
+@dataclasses.dataclass(frozen=True)
+class StartNoise:
+    """Gaussian noise on a reference-state start (standard deviations): the policy then learns to recover
+    from states slightly off its reference instead of only those it was started in. 0 everywhere: exact RSI.
+    """
+
+    angle: float = 0.0  # rad, on every actuated hinge's angle
+    angle_vel: float = 0.0  # rad/s, on every actuated hinge's velocity
+    root_vel: float = 0.0  # m/s, on the root's linear velocity
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not v >= 0.0:
+                raise ValueError(f"StartNoise.{f.name} = {v!r}; expected a standard deviation >= 0")
+
+    @property
+    def off(self) -> bool:
+        return self.angle == 0.0 and self.angle_vel == 0.0 and self.root_vel == 0.0
+
+
+def perturb_start(qpos: jax.Array, qvel: jax.Array, key: jax.Array, noise: StartNoise, qdof, vdof):
+    """qpos/qvel with StartNoise added: hinge angles at qpos[qdof], hinge velocities at qvel[vdof], root
+    linear velocity at qvel[:3] (the free joint's first three velocity entries)."""
+    ka, kv, kr = jax.random.split(key, 3)
+    qdof, vdof = np.asarray(qdof), np.asarray(vdof)
+    qpos = qpos.at[qdof].add(noise.angle * jax.random.normal(ka, (len(qdof),)))
+    qvel = qvel.at[vdof].add(noise.angle_vel * jax.random.normal(kv, (len(vdof),)))
+    return qpos, qvel.at[:3].add(noise.root_vel * jax.random.normal(kr, (3,)))
+
+
 def pd_action_map(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     """PD target = offset + scale * action (PHC): offset = range midpoint, scale = half range."""
     rng = m.actuator_trnid[:, 0]

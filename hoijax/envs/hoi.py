@@ -28,7 +28,7 @@ from hoijax.data.library import MotionLibrary
 from hoijax.envs import observations as O
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
-from hoijax.envs.core import EnvConfig, State, actuator_maps, humanoid_reference_qpos_qvel
+from hoijax.envs.core import EnvConfig, StartNoise, State, actuator_maps, humanoid_reference_qpos_qvel
 from hoijax.envs.imitation import ActionConfig, ClipTrackingEnv
 
 
@@ -42,6 +42,7 @@ class HOIConfig:
     # share of RSI starts at a clip's first frame: uniform times rarely draw it, and it is where the
     # evaluation and the composer's plans start every clip
     first_frame_prob: float = 0.0
+    start_noise: StartNoise = StartNoise()  # on RSI starts in training only (`reset`; not `reset_at`)
     num_points: int = 256  # object surface samples used by the interaction terms (farthest-point subset)
     action: ActionConfig = ActionConfig()
 
@@ -139,14 +140,16 @@ class HOIImitationEnv(ClipTrackingEnv):
         qvel = qvel.at[self._obj_qvel + 3:self._obj_qvel + 6].set(ow_local)
         return qpos, qvel
 
-    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
-        """The reference state of clip `clip` at time t0 (s), body and object."""
+    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array,
+                 noise_key: jax.Array | None = None) -> State:
+        """The reference state of clip `clip` at time t0 (s), body and object (StartNoise on the body's
+        hinges and root with `noise_key`; the object starts exactly at its reference)."""
         from mujoco import mjx
 
         clip, t0 = jp.asarray(clip, jp.int32), jp.asarray(t0, jp.float32)
         info = {"rng": k_next, "step": jp.zeros((), jp.int32), "clip": clip, "t0": t0}
         ref = jax.tree_util.tree_map(lambda x: x[0], self._reference(info))
-        qpos, qvel = self.reference_qpos_qvel(ref)
+        qpos, qvel = self.start_qpos_qvel(ref, noise_key)
         ctrl = ref["dof"][self._act_dof]
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data, contacts = self.forward(data)

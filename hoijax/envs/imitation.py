@@ -24,7 +24,15 @@ from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.envs import observations as O
 from hoijax.envs import rewards as R
 from hoijax.envs import terminations as TM
-from hoijax.envs.core import EnvConfig, HumanoidEnv, State, actuator_maps, humanoid_reference_qpos_qvel
+from hoijax.envs.core import (
+    EnvConfig,
+    HumanoidEnv,
+    StartNoise,
+    State,
+    actuator_maps,
+    humanoid_reference_qpos_qvel,
+    perturb_start,
+)
 
 ACTION_MODES = ("absolute", "residual")
 
@@ -64,6 +72,7 @@ class ImitationConfig:
     # share of RSI starts at a clip's first frame: uniform times rarely draw it, and it is where the
     # evaluation and the composer's plans start every clip
     first_frame_prob: float = 0.0
+    start_noise: StartNoise = StartNoise()  # on RSI starts in training only (`reset`; not `reset_at`)
     action: ActionConfig = ActionConfig()
 
 
@@ -89,10 +98,17 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
         return self._time(info) >= self.lib.duration(info["clip"])  # the clip ran out: no failure
 
     def reset(self, rng: jax.Array) -> State:
-        """Reference state initialisation at a random (clip, time)."""
-        k_start, k_next = jax.random.split(rng)
+        """Reference state initialisation at a random (clip, time), with the config's StartNoise."""
+        k_start, k_next, k_noise = jax.random.split(rng, 3)
         clip, t0 = sample_start(self.lib, k_start, self.cfg.min_remaining_s, self.cfg.first_frame_prob)
-        return self.reset_at(clip, t0, k_next)
+        return self.reset_at(clip, t0, k_next, None if self.cfg.start_noise.off else k_noise)
+
+    def start_qpos_qvel(self, ref: dict, noise_key: jax.Array | None):
+        """qpos/qvel of a start at reference state `ref`, plus StartNoise when a key is given."""
+        qpos, qvel = self.reference_qpos_qvel(ref)
+        if noise_key is None:
+            return qpos, qvel
+        return perturb_start(qpos, qvel, noise_key, self.cfg.start_noise, self._qdof, self._vdof)
 
     def _init_reference_targets(self, action: ActionConfig) -> None:
         """Per-actuator lead kd/kp (joint damping over the position gain) for `reference_targets`."""
@@ -113,8 +129,10 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
         return self.reference_targets(info), self.cfg.action.residual_scale * jp.clip(action, -1.0, 1.0)
 
     @abc.abstractmethod
-    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
-        """The task's reference state of `clip` at t0 (each task defines what it puts in the scene)."""
+    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array,
+                 noise_key: jax.Array | None = None) -> State:
+        """The task's reference state of `clip` at t0 (each task defines what it puts in the scene); with
+        `noise_key`, perturbed by the config's StartNoise (`start_qpos_qvel`)."""
 
 
 class ImitationEnv(ClipTrackingEnv):
@@ -186,13 +204,14 @@ class ImitationEnv(ClipTrackingEnv):
         maps = (self._act_dof, self._qdof, self._vdof)
         return humanoid_reference_qpos_qvel(self.init_qpos, self.mj_model.nv, maps, ref)
 
-    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array) -> State:
-        """The reference state of clip `clip` at time t0 (s) (evaluation starts clips at t0 = 0)."""
+    def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array,
+                 noise_key: jax.Array | None = None) -> State:
+        """The reference state of clip `clip` at time t0 (s) (evaluation starts clips at t0 = 0, no noise)."""
         from mujoco import mjx
 
         clip, t0 = jp.asarray(clip, jp.int32), jp.asarray(t0, jp.float32)
         ref = reference_at(self.lib, clip, t0)
-        qpos, qvel = self.reference_qpos_qvel(ref)
+        qpos, qvel = self.start_qpos_qvel(ref, noise_key)
         ctrl = self._ctrl_base.at[self._body_act].set(ref["dof"][self._act_dof][self._body_act])
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data, contacts = self.forward(data)

@@ -28,6 +28,7 @@ from hoijax.body import names
 from hoijax.data.clip import from_arrays
 from hoijax.data.library import MotionLibrary, build_library
 from hoijax.data.retarget import relaxed_hand_dof
+from hoijax.envs.core import StartNoise
 from hoijax.planning import representation as rep
 from hoijax.train import checkpoint, sampling
 from hoijax.train.ppo import PPOConfig, PPOState, agreed, make_ppo
@@ -91,9 +92,11 @@ class ExpertRunConfig:
     # numbered checkpoints): evaluations of one run swing by several clips between checkpoints, so the
     # best one is picked afterwards (`train_expert.py export --run-dir <run_dir>/kept/update_<n>`); 0: off
     keep_every: int = 0
+    start_noise: StartNoise = StartNoise()  # noise on training starts (ImitationConfig / HOIConfig.start_noise)
 
 
-def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0):
+def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0,
+             start_noise: StartNoise | None = None):
     from hoijax.assets.humanoid import HumanoidConfig
     from hoijax.assets.scene import SceneConfig
     from hoijax.envs.core import EnvConfig
@@ -101,7 +104,8 @@ def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute",
 
     scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=hands))
     return ImitationEnv(lib, ImitationConfig(env=EnvConfig(object_name=None, scene=scene),
-                                             action=ActionConfig(mode=action), first_frame_prob=first_frame_prob))
+                                             action=ActionConfig(mode=action), first_frame_prob=first_frame_prob,
+                                             start_noise=start_noise or StartNoise()))
 
 
 def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "train",
@@ -131,13 +135,14 @@ def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "t
     return clips
 
 
-def make_hoi_env(lib: MotionLibrary, object_name: str, action: str = "absolute", first_frame_prob: float = 0.0):
+def make_hoi_env(lib: MotionLibrary, object_name: str, action: str = "absolute", first_frame_prob: float = 0.0,
+                 start_noise: StartNoise | None = None):
     from hoijax.envs.core import EnvConfig
     from hoijax.envs.hoi import HOIConfig, HOIImitationEnv
     from hoijax.envs.imitation import ActionConfig
 
     cfg = HOIConfig(env=EnvConfig(object_name=object_name), action=ActionConfig(mode=action),
-                    first_frame_prob=first_frame_prob)
+                    first_frame_prob=first_frame_prob, start_noise=start_noise or StartNoise())
     return HOIImitationEnv(lib, cfg)
 
 
@@ -188,7 +193,8 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
         clips = [c for c in clips if any(w in c.name for w in include)]
         if not clips:
             raise ValueError(f"no training clip of {corpus} matches {list(include)}")
-    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action, cfg.first_frame_prob)
+    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action, cfg.first_frame_prob,
+                   cfg.start_noise)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
                         t_build, init)
 
@@ -208,7 +214,7 @@ def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig 
     if not clips:
         raise ValueError(f"pack {pack} holds no clips of object {object_name!r}")
     env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name, cfg.action,
-                       cfg.first_frame_prob)
+                       cfg.first_frame_prob, cfg.start_noise)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, f"hoi_{object_name}", updates, minutes, seed,
                         log, mesh, t_build, init)
 
