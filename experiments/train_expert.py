@@ -96,6 +96,9 @@ def main(argv=None) -> int:
     p.add_argument("--start-noise", default="0,0,0", metavar="ANGLE,ANGLE_VEL,ROOT_VEL",
                    help="std of Gaussian noise on training starts: hinge angles (rad), hinge velocities "
                         "(rad/s), root velocity (m/s) (StartNoise)")
+    p.add_argument("--reference-lift", type=float, default=0.0, metavar="M",
+                   help="std (m) of a per-episode vertical shift of the reference in training "
+                        "(StartNoise.reference_lift; full body only)")
     p.add_argument("--keep-every", type=int, default=0,
                    help="also keep the weights every N updates in <run-dir>/kept/update_<N>/ (0: off)")
     p.add_argument("--epochs", type=int, default=5)
@@ -121,14 +124,14 @@ def main(argv=None) -> int:
 
     widths = lambda v: tuple(int(x) for x in v.split(","))
 
-    def start_noise(v: str, p) -> StartNoise:
-        parts = v.split(",")
+    def start_noise() -> StartNoise:  # --start-noise and --reference-lift
+        parts = a.start_noise.split(",")
         if len(parts) != 3:
-            p.error(f"--start-noise {v!r}: expected three numbers ANGLE,ANGLE_VEL,ROOT_VEL")
+            p.error(f"--start-noise {a.start_noise!r}: expected three numbers ANGLE,ANGLE_VEL,ROOT_VEL")
         try:
-            return StartNoise(*(float(x) for x in parts))
+            return StartNoise(*(float(x) for x in parts), reference_lift=a.reference_lift)
         except ValueError as e:
-            p.error(f"--start-noise {v!r}: {e}")
+            p.error(f"--start-noise / --reference-lift: {e}")
 
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
                               num_epochs=a.epochs, reset_pool=a.reset_pool, value_hidden=widths(a.value_hidden),
@@ -138,7 +141,7 @@ def main(argv=None) -> int:
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
                           value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every,
-                          start_noise=start_noise(a.start_noise, p))
+                          start_noise=start_noise())
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":

@@ -39,6 +39,16 @@ def test_reference_state_init_matches_the_reference(env_and_lib):
     terms = env.reward_terms(s.data, jp.zeros(63), s.info)
     assert float(terms["imitation"]) > 0.95  # pose and velocities agree with the reference
     assert not bool(env.termination(s.data, s.info)) and not bool(env.truncation(s.data, s.info))
+    # StartNoise.reference_lift: the episode's reference is shifted up by info["ref_lift"], in the reward,
+    # the termination (0.25 m) and the observation alike
+    lifted = s.info | {"ref_lift": jp.asarray(0.3)}
+    assert bool(env.termination(s.data, lifted))
+    assert float(env.reward_terms(s.data, jp.zeros(63), lifted)["imitation"]) < 0.6
+    small = s.info | {"ref_lift": jp.asarray(0.01)}
+    assert not bool(env.termination(s.data, small))
+    assert not np.allclose(np.asarray(env.observation(s.data, small)), np.asarray(s.obs), atol=1e-4)
+    np.testing.assert_allclose(np.asarray(env.observation(s.data, s.info | {"ref_lift": jp.zeros(())})),
+                               np.asarray(s.obs), atol=1e-6)
     # the clip running out truncates the episode (PPO bootstraps through it); it is no failure
     e = jax.jit(env.reset_at)(0, lib.duration(0), jax.random.PRNGKey(4))  # at the clip's last frame
     assert bool(env.truncation(e.data, e.info)) and not bool(env.termination(e.data, e.info))
@@ -58,7 +68,7 @@ def test_start_noise_perturbs_training_starts_only(env_and_lib, monkeypatch):
     from hoijax.envs.core import StartNoise
 
     env, lib = env_and_lib
-    noise = StartNoise(angle=0.05, angle_vel=0.5, root_vel=0.2)
+    noise = StartNoise(angle=0.05, angle_vel=0.5, root_vel=0.2, reference_lift=0.01)
     noisy = ImitationEnv(lib, dataclasses.replace(env.cfg, start_noise=noise), env.mj_model)
     ref = reference_at(lib, jp.asarray(0, jp.int32), jp.asarray(0.7, jp.float32))
     q0, v0 = (np.asarray(x) for x in env.reference_qpos_qvel(ref))
@@ -78,6 +88,12 @@ def test_start_noise_perturbs_training_starts_only(env_and_lib, monkeypatch):
         monkeypatch.setattr(e, "reset_at", lambda c, t0, k, nk, name=name: seen.__setitem__(name, nk))
         e.reset(jax.random.PRNGKey(1))
     assert seen["noisy"] is not None and seen["exact"] is None
+    monkeypatch.undo()
+    lift_only = ImitationEnv(lib, dataclasses.replace(env.cfg, start_noise=StartNoise(reference_lift=0.01)),
+                             env.mj_model)
+    monkeypatch.setattr(lift_only, "reset_at", lambda c, t0, k, nk: seen.__setitem__("lift", nk))
+    lift_only.reset(jax.random.PRNGKey(1))
+    assert seen["lift"] is not None  # a reference lift alone also makes `reset` draw noise
     with pytest.raises(ValueError, match="StartNoise.angle = -0.1"):
         StartNoise(angle=-0.1)
 

@@ -57,6 +57,10 @@ class StartNoise:
     angle: float = 0.0  # rad, on every actuated hinge's angle
     angle_vel: float = 0.0  # rad/s, on every actuated hinge's velocity
     root_vel: float = 0.0  # m/s, on the root's linear velocity
+    # m: the whole reference is shifted up or down by one draw per episode (the start state is not): a
+    # planned motion's feet are never exactly on the floor, and a reference 8 mm higher costs the CPU expert
+    # 4 of its 17 / 20 completions (docs/EXPERTS.md). Full-body env only.
+    reference_lift: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -66,7 +70,7 @@ class StartNoise:
 
     @property
     def off(self) -> bool:
-        return self.angle == 0.0 and self.angle_vel == 0.0 and self.root_vel == 0.0
+        return all(getattr(self, f.name) == 0.0 for f in dataclasses.fields(self))
 
 
 def perturb_start(qpos: jax.Array, qvel: jax.Array, key: jax.Array, noise: StartNoise, qdof, vdof):

@@ -56,6 +56,9 @@ class HOIImitationEnv(ClipTrackingEnv):
         if config.env.scene.humanoid.hands != "articulated":
             raise ValueError(f"the HOI expert drives the fingers: hands={config.env.scene.humanoid.hands!r}, "
                              "expected 'articulated'")
+        if config.start_noise.reference_lift:
+            raise ValueError(f"StartNoise.reference_lift = {config.start_noise.reference_lift}: the HOI env does "
+                             "not shift its reference (the object's would have to move with it)")
         super().__init__(config.env, mj_model)
         if abs(lib.fps - 1.0 / self.dt) > 1e-3:
             raise ValueError(f"motion library is at {lib.fps} fps, the env's control rate is {1 / self.dt:.1f} Hz")

@@ -179,12 +179,17 @@ class ImitationEnv(ClipTrackingEnv):
     def observation(self, data, info) -> jax.Array:
         p, q, v, w = self._sim_bodies(data)
         steps = np.arange(1, self.cfg.obs.num_frames + 1)
-        ref = O.reference_frames(self.lib, info["clip"], self._time(info), steps, self.dt)
+        ref = self._lifted(O.reference_frames(self.lib, info["clip"], self._time(info), steps, self.dt), info)
         return O.full_body_obs(p, q, v, w, ref, self.cfg.obs)
+
+    def _lifted(self, ref: dict, info) -> dict:
+        """The reference shifted up by the episode's StartNoise.reference_lift draw (none outside training)."""
+        dz = info.get("ref_lift", 0.0)
+        return ref | {k: ref[k].at[..., 2].add(dz) for k in ("root_pos", "body_pos")}
 
     def reward_terms(self, data, action, info) -> dict[str, jax.Array]:
         p, q, v, w = self._sim_bodies(data)
-        ref = reference_at(self.lib, info["clip"], self._time(info))
+        ref = self._lifted(reference_at(self.lib, info["clip"], self._time(info)), info)
         # the whole PD torque, as PHC's power term takes it: the spring kp (target - q) is the actuator's, the
         # damper -kd qdot sits on the joint (docs/HUMANOID.md), so it is in qfrc_passive
         torque = data.qfrc_actuator[self._vdof] + data.qfrc_passive[self._vdof]
@@ -194,7 +199,7 @@ class ImitationEnv(ClipTrackingEnv):
 
     def termination(self, data, info) -> jax.Array:
         p = self._sim_bodies(data)[0]
-        ref = reference_at(self.lib, info["clip"], self._time(info))
+        ref = self._lifted(reference_at(self.lib, info["clip"], self._time(info)), info)
         far = TM.full_body_termination(p, ref["body_pos"], self.cfg.termination)
         return far | (p[0, 2] < self.config.min_root_height)
 
@@ -215,9 +220,11 @@ class ImitationEnv(ClipTrackingEnv):
         ctrl = self._ctrl_base.at[self._body_act].set(ref["dof"][self._act_dof][self._body_act])
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data, contacts = self.forward(data)
+        lift = jp.zeros(()) if noise_key is None else (
+            self.cfg.start_noise.reference_lift * jax.random.normal(jax.random.fold_in(noise_key, 1), ()))
         info = {"rng": k_next, "step": jp.zeros((), jp.int32), "clip": clip, "t0": t0,
                 "contacts": contacts, "nan": jp.zeros((), bool),
-                "truncated": jp.zeros((), bool)}
+                "truncated": jp.zeros((), bool), "ref_lift": lift}
         terms = self.reward_terms(data, jp.zeros(self.action_size), info)
         metrics = {f"reward/{k}": jp.zeros(()) for k in terms}
         return State(data, self.observation(data, info), jp.zeros(()), jp.zeros(()), metrics, info)
