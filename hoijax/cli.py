@@ -223,9 +223,15 @@ def _eval_expert(args) -> int:
         summarize,
     )
 
-    clips = start_crops(_eval_clips(args), args.starts)
+    clips = _eval_clips(args)
+    if args.reference_lift:
+        from hoijax.data.clip import lift
+
+        clips = [lift(c, args.reference_lift) for c in clips]
+    clips = start_crops(clips, args.starts)
     offsets = fitted_skeleton().offsets
-    info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend, "starts": args.starts}
+    info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend, "starts": args.starts,
+                  "reference_lift": args.reference_lift}
     if args.expert not in ("pd", "full_body", "hoi"):
         raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
     obj = args.object or next((c.object_name for c in clips if c.object_name), None)
@@ -331,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU)")
     ev.add_argument("--starts", type=int, default=1,
                     help="play each clip from this many evenly spaced frames (1: frame 0 only, PHC's protocol)")
+    ev.add_argument("--reference-lift", type=float, default=0.0, metavar="M",
+                    help="shift every clip (body, object and start state) up by M metres: how much a reference "
+                         "off the floor costs (a plan's never sits exactly on it)")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)

@@ -48,3 +48,8 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert [(r["clip"], r["frames"]) for r in out["per_clip"]] == [("stand@0", 45), ("stand@14", 31)]
     assert out["starts"] == 2 and out["success_rate"] == 1.0
+    # the same clip 0.3 m up (start state included): the body drops more than PHC's 0.25 m below it
+    assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "--reference-lift", "0.3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["reference_lift"] == 0.3 and not out["per_clip"][0]["success"]
+    assert out["per_clip"][0]["duration_s"] < 0.5

@@ -146,6 +146,12 @@ def yaw_translate(clip: MotionClip, yaw: float, offset_xy=(0.0, 0.0)) -> MotionC
                         object_pos=tp(clip.object_pos), object_quat=tq(clip.object_quat))
 
 
+def lift(clip: MotionClip, dz: float) -> MotionClip:
+    """The whole clip (body and object) shifted up by dz metres (down for dz < 0)."""
+    up = lambda p: None if p is None else np.asarray(p) + np.array([0.0, 0.0, dz], np.float32)
+    return clip.replace(root_pos=up(clip.root_pos), object_pos=up(clip.object_pos))
+
+
 def random_yaw_translate(clip: MotionClip, key: jax.Array, max_shift: float = 1.0) -> MotionClip:
     k1, k2 = jax.random.split(key)
     yaw = float(jax.random.uniform(k1, (), minval=-np.pi, maxval=np.pi))
