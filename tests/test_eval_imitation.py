@@ -7,7 +7,7 @@ from hoijax.assets.scene import SceneConfig, build_model
 from hoijax.body.skeleton import fitted_skeleton
 from hoijax.data.clip import from_arrays
 from hoijax.envs.core import standing_height
-from hoijax.eval.imitation import evaluate_clip, pd_tracking, summarize
+from hoijax.eval.imitation import evaluate_clip, joint_errors, pd_tracking, summarize
 
 
 @pytest.fixture(scope="module")
@@ -21,11 +21,25 @@ def _clip(name, root_z):
     return from_arrays(name, 30.0, root, np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
 
 
+def test_joint_errors_global_and_root_relative_by_hand():
+    ref = np.array([[0.0, 0, 1], [1.0, 0, 1], [0.0, 1, 1]])
+    glob, local = joint_errors(ref + [0.03, 0.04, 0.0], ref)  # a rigid shift is all drift
+    assert glob == pytest.approx(0.05) and local == pytest.approx(0.0, abs=1e-12)
+    bent = ref.copy()
+    bent[1] = [0.0, 0, 2]  # one joint off by sqrt(2), root in place: both see it, over 3 joints
+    glob, local = joint_errors(bent, ref)
+    assert glob == pytest.approx(np.sqrt(2) / 3) and local == pytest.approx(np.sqrt(2) / 3)
+    glob, local = joint_errors(np.stack([bent + [0.0, 0, 0.3], ref]), np.stack([ref, ref]))  # batched
+    assert local == pytest.approx([np.sqrt(2) / 3, 0.0])
+    assert glob[0] == pytest.approx((0.3 + np.linalg.norm([1, 0, 1.3]) + 0.3) / 3)  # root, bent, shifted
+
+
 def test_pd_tracking_holds_a_standing_pose(model):
     h = standing_height(model) + 0.002
     r = evaluate_clip(model, _clip("stand", np.full(60, h)), fitted_skeleton().offsets, pd_tracking,
                       SceneConfig().n_substeps)
     assert r.success and r.duration_s == pytest.approx(59 / 30) and r.mpjpe_mm < 30.0
+    assert 0.0 <= r.mpjpe_local_mm < 30.0
 
 
 def test_pd_tracking_cannot_fly(model):
@@ -116,6 +130,7 @@ def test_mjx_evaluation_agrees_with_mujoco_c(model):
     assert [r.success for r in got] == [r.success for r in want] == [True, False]
     assert abs(got[1].duration_s - want[1].duration_s) <= 2 / 30  # the same failure frame, give or take
     assert abs(got[0].mpjpe_mm - want[0].mpjpe_mm) < 5.0
+    assert abs(got[0].mpjpe_local_mm - want[0].mpjpe_local_mm) < 5.0 and np.isfinite(got[1].mpjpe_local_mm)
 
 
 def test_start_crops_spaces_starts_evenly_and_keeps_a_second_to_track():

@@ -4,7 +4,8 @@ Each clip is played from its first frame (reference state: pose and velocities) 
 (`start_crops`: from several frames);
 the controller gives PD targets every control step. Per clip: success (the clip completes without any
 tracked body more than 0.25 m from the reference, PHC's termination), mean per-joint position error
-(MPJPE, mm, over the 22 body bodies, frames before termination) and the duration tracked (s).
+(MPJPE, mm, over the 22 body bodies, frames before termination), the same error with both poses taken
+relative to their root (PHC's local MPJPE, which leaves out global drift) and the duration tracked (s).
 
 `pd_tracking` is the controller that needs no training: the PD target is the reference's next pose.
 It is the floor every trained expert must beat: gravity and contacts break open-loop tracking within
@@ -35,6 +36,15 @@ class ClipResult:
     mpjpe_mm: float
     duration_s: float
     frames: int
+    mpjpe_local_mm: float = float("nan")  # root-relative (PHC's E_mpjpe); global drift left out
+
+
+def joint_errors(sim_pos, ref_pos):
+    """Mean per-joint position error of one frame, global and root-relative (PHC's E_g-mpjpe and
+    E_mpjpe), over the last-but-one axis; joint 0 is the root. Works on numpy and jax arrays."""
+    glob = (((sim_pos - ref_pos) ** 2).sum(-1) ** 0.5).mean(-1)
+    rel = (sim_pos - sim_pos[..., :1, :]) - (ref_pos - ref_pos[..., :1, :])
+    return glob, ((rel ** 2).sum(-1) ** 0.5).mean(-1)
 
 
 def reference_state(m: mujoco.MjModel, d: mujoco.MjData, clip: MotionClip, kin, n: int) -> None:
@@ -113,7 +123,7 @@ def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_su
                          "(or no object_points were given)")
     act = controller(m, clip)
     body_ids = np.array([m.body(b).id for b in names.BODY_NAMES])
-    errs, n_done = [], 0
+    errs, local_errs, n_done = [], [], 0
     pts = None if object_points is None else np.asarray(object_points)
     for n in range(clip.num_frames - 1):
         d.ctrl[:] = act(n, d)
@@ -131,10 +141,11 @@ def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_su
         if failed:
             break
         errs.append(dist.mean())
+        local_errs.append(joint_errors(d.xpos[body_ids][TRACKED], kin.body_pos[n + 1, TRACKED])[1])
         n_done = n + 1
     ok = n_done == clip.num_frames - 1
-    return ClipResult(clip.name, ok, 1000.0 * float(np.mean(errs)) if errs else float("nan"),
-                      n_done / clip.fps, clip.num_frames)
+    mm = (lambda e: 1000.0 * float(np.mean(e)) if e else float("nan"))
+    return ClipResult(clip.name, ok, mm(errs), n_done / clip.fps, clip.num_frames, mm(local_errs))
 
 
 class _MjView(NamedTuple):
@@ -217,23 +228,26 @@ def evaluate_mjx(env, act, rule: SuccessRule = PHC_RULE, object_points=None) -> 
                 want = object_points_world(pts, ref["object_pos"], ref["object_quat"])
                 bad = bad | ~(jp.linalg.norm(sim - want, axis=-1).mean() <= rule.max_object_error)
             live = alive & ~bad & (n + 1 < lib.length[s.info["clip"]])
-            return live, jp.where(live, dist.mean(), 0.0)
+            local = joint_errors(p[tracked], ref["body_pos"][tracked])[1]
+            return live, jp.where(live, dist.mean(), 0.0), jp.where(live, local, 0.0)
 
         def body(carry, n):
-            s, alive, err, frames = carry
+            s, alive, err, local, frames = carry
             s = jax.vmap(e.step)(s, jax.vmap(lambda st: act(e, st))(s))
-            live, d = jax.vmap(one, in_axes=(0, 0, None))(s, alive, n)
-            return (s, live, err + d, frames + live), None
+            live, d, d_local = jax.vmap(one, in_axes=(0, 0, None))(s, alive, n)
+            return (s, live, err + d, local + d_local, frames + live), None
 
         z = jp.zeros(n_clips)
-        (_, _, err, frames), _ = jax.lax.scan(body, (s0, jp.ones(n_clips, bool), z, z), jp.arange(horizon))
-        return err, frames
+        init = (s0, jp.ones(n_clips, bool), z, z, z)
+        (_, _, err, local, frames), _ = jax.lax.scan(body, init, jp.arange(horizon))
+        return err, local, frames
 
-    err, frames = (np.asarray(x) for x in run(lib))
+    err, local, frames = (np.asarray(x) for x in run(lib))
     length = np.asarray(lib.length)
+    mm = (lambda e, i: 1000.0 * float(e[i] / frames[i]) if frames[i] > 0 else float("nan"))
     return [ClipResult(lib.names[i] if lib.names else str(i), bool(frames[i] == length[i] - 1),
-                       1000.0 * float(err[i] / frames[i]) if frames[i] > 0 else float("nan"),
-                       float(frames[i]) / lib.fps, int(length[i])) for i in range(n_clips)]
+                       mm(err, i), float(frames[i]) / lib.fps, int(length[i]), mm(local, i))
+            for i in range(n_clips)]
 
 
 def mjx_policy_act(pcfg, policy, norm):
@@ -276,4 +290,5 @@ def start_crops(clips: list[MotionClip], starts: int, min_remaining_s: float = 1
 def summarize(results: list[ClipResult]) -> dict:
     return {"clips": len(results), "success_rate": float(np.mean([r.success for r in results])),
             "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in results])),
+            "mpjpe_local_mm": float(np.nanmean([r.mpjpe_local_mm for r in results])),
             "mean_duration_s": float(np.mean([r.duration_s for r in results]))}
