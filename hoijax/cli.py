@@ -250,9 +250,10 @@ def _eval_expert(args) -> int:
         action = manifest.get("action", "absolute")
         info |= {"checkpoint": str(path), "ppo_updates": manifest["ppo_updates"],
                  "env_steps": manifest["env_steps"], "action": action}
-    if args.expert == "pd" and args.backend == "c":
+    if args.expert == "pd" and args.backend == "c" and obj is None:
         scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
         m = build_model(None, scene)
+        rule = PHC_RULE
         results = [evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps) for c in clips]
     else:
         from hoijax.data.library import build_library
@@ -260,9 +261,10 @@ def _eval_expert(args) -> int:
         from hoijax.train.expert import make_env, make_hoi_env
 
         lib = build_library(clips if args.backend == "mjx" else clips[:1], offsets)
-        if args.expert == "hoi":
+        if args.expert == "hoi" or (args.expert == "pd" and obj is not None):
             env = make_hoi_env(lib, obj, action)
             rule, pts = HOI_RULE, np.asarray(env.object_points)
+            info["hands"] = "articulated"  # the HOI scene's
         else:
             env = make_env(lib, args.hands, action)
             rule, pts = PHC_RULE, None
@@ -270,9 +272,10 @@ def _eval_expert(args) -> int:
             act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)
             results = evaluate_mjx(env, act, rule, pts)
         else:
-            ctl = policy_controller(env, pcfg, policy, norm)
+            ctl = pd_tracking if policy is None else policy_controller(env, pcfg, policy, norm)
             results = [evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts)
                        for c in clips]
+    info["rule"] = "intermimic+object" if rule is HOI_RULE else "phc"
     rows = []
     for r in results:
         rows.append(dataclasses.asdict(r))
@@ -282,6 +285,16 @@ def _eval_expert(args) -> int:
     summary = summarize([ClipResult(**row) for row in rows])
     print(json.dumps({**info, **summary, "per_clip": rows}, indent=1) if args.json else json.dumps(summary))
     return 0
+
+
+def _import_mjx_quietly() -> None:
+    """mujoco.mjx prints its failed optional imports (warp) on stdout, which would break `--json` output;
+    import it once with that silenced (the commands import it anyway)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        import mujoco.mjx  # noqa: F401
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -324,7 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--no-render", action="store_true")
     pl.set_defaults(func=_plan)
     ev = sub.add_parser("eval-expert", help="imitation metrics of an expert on clips (MuJoCo C or MJX)")
-    ev.add_argument("--expert", default="pd", help="pd (PD tracking of the reference), full_body or hoi")
+    ev.add_argument("--expert", default="pd",
+                    help="pd (PD tracking of the reference; clips with an object play in its scene, judged by "
+                         "the HOI rule), full_body or hoi")
     ev.add_argument("--clips", nargs="+", default=None,
                     help="clip names (see `hoijax data list`); with --pack/--corpus, a selection of theirs")
     ev.add_argument("--pack", default=None, help="take the clips from a clip pack (train_expert.py pack-hoi)")
@@ -344,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)
+    _import_mjx_quietly()
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError, KeyError) as e:

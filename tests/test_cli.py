@@ -53,3 +53,34 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["reference_lift"] == 0.3 and not out["per_clip"][0]["success"]
     assert out["per_clip"][0]["duration_s"] < 0.5
+
+
+def test_eval_expert_pd_on_object_clips_plays_the_object_and_judges_it(tmp_path, capsys):
+    """PD on HOI clips runs in the object's scene under the HOI rule: a box whose reference flies up
+    fails on the object alone, though the body tracks the same standing pose in both clips."""
+    import numpy as np
+
+    from hoijax.assets.objects import load_object
+    from hoijax.assets.scene import build_model
+    from hoijax.data.clip import from_arrays, save_clip_pack
+    from hoijax.envs.core import standing_height
+
+    h = standing_height(build_model(None)) + 0.002
+    rest = -float(load_object("smallbox").surface_points[:, 2].min())  # the box's origin height on the floor
+    T = 45
+    quat = np.tile([1.0, 0, 0, 0], (T, 1))
+
+    def clip(name, object_z):
+        return from_arrays(name, 30.0, np.stack([np.zeros(T), np.zeros(T), np.full(T, h)], -1), quat,
+                           np.zeros((T, 153)), object_name="smallbox",
+                           object_pos=np.stack([np.ones(T), np.zeros(T), object_z], -1), object_quat=quat)
+
+    pack = tmp_path / "pack.npz"
+    save_clip_pack(pack, [clip("box_rests", np.full(T, rest)), clip("box_flies", rest + np.linspace(0, 1.5, T))])
+    assert main(["eval-expert", "--pack", str(pack), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rule"] == "intermimic+object"
+    rests, flies = out["per_clip"]
+    assert rests["success"] and rests["duration_s"] > 1.4
+    # the reference rises 1.5 m in 1.5 s while the box stays on the floor: 0.3 m apart after ~0.3 s
+    assert not flies["success"] and 0.2 < flies["duration_s"] < 0.5
