@@ -113,6 +113,9 @@ def main(argv=None) -> int:
         p.error("--expert full_body needs --corpus")
     if a.expert == "hoi" and a.pack is None:
         p.error("--expert hoi needs --pack (write one with `pack-hoi`)")
+    from hoijax.compile_cache import enable_compilation_cache
+
+    enable_compilation_cache()  # a resumed run loads its compiled step instead of compiling it again
     if a.coordinator:
         import jax
 

@@ -79,7 +79,10 @@ def main(argv=None) -> int:
         return 0
     import dataclasses
 
+    from hoijax.compile_cache import enable_compilation_cache
     from hoijax.planning import train as TR
+
+    enable_compilation_cache()
 
     if args.cmd == "train":
         cfg = TR.PlannerConfig()

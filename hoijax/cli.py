@@ -360,6 +360,9 @@ def main(argv: list[str] | None = None) -> int:
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)
     _import_mjx_quietly()
+    from hoijax.compile_cache import enable_compilation_cache
+
+    enable_compilation_cache()
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError, KeyError) as e:

@@ -15,6 +15,12 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # (seen with jax 0.10.2): run CPU kernels single-threaded.
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
 
+# MJX env steps take minutes to compile on XLA:CPU; a warm persistent cache (data/cache/jax/, shared by the
+# xdist workers) loads them in seconds.  HOIJAX_JAX_CACHE=off measures the cold suite.
+from hoijax.compile_cache import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()
+
 
 @pytest.fixture(scope="session")
 def data_root() -> Path:
