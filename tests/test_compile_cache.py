@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 PROBE = """
-import sys, time
+import sys
 import jax, jax.numpy as jp
 from hoijax.compile_cache import enable_compilation_cache
 events = []
