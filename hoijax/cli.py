@@ -205,6 +205,10 @@ def _plan(args) -> int:
 
 
 def _eval_expert(args) -> int:
+    if args.expert not in ("pd", "full_body", "hoi"):
+        raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
+    if args.expert == "pd" and args.checkpoint:
+        raise ValueError(f"--checkpoint {args.checkpoint} needs --expert full_body or hoi (pd has no weights)")
     import dataclasses
     from pathlib import Path
 
@@ -232,20 +236,22 @@ def _eval_expert(args) -> int:
     offsets = fitted_skeleton().offsets
     info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend, "starts": args.starts,
                   "reference_lift": args.reference_lift}
-    if args.expert not in ("pd", "full_body", "hoi"):
-        raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
     obj = args.object or next((c.object_name for c in clips if c.object_name), None)
     if args.expert == "hoi" and obj is None:
         raise ValueError("--expert hoi needs clips with an object (or --object)")
     policy, action = None, "absolute"
     if args.expert != "pd":
-        from hoijax.experts.shipped import CHECKPOINTS, load_expert
+        from hoijax.experts.shipped import default_checkpoint, load_expert
 
-        default = "expert_full_body" if args.expert == "full_body" else f"expert_hoi_{obj}"
-        path = Path(args.checkpoint) if args.checkpoint else CHECKPOINTS / default
-        if not (path / "policy.msgpack").exists():
-            raise ValueError(f"no trained {args.expert!r} expert is shipped yet ({path} has no policy.msgpack); "
-                             "--expert pd evaluates PD tracking of the reference")
+        if args.checkpoint:
+            path = Path(args.checkpoint)
+            if not (path / "policy.msgpack").exists():
+                raise ValueError(f"--checkpoint {path} has no policy.msgpack")
+        else:
+            try:
+                path = default_checkpoint(args.expert, obj)
+            except FileNotFoundError as e:
+                raise ValueError(f"{e}; --expert pd evaluates PD tracking of the reference") from None
         pcfg, policy, norm, manifest = load_expert(path)
         action = manifest.get("action", "absolute")
         info |= {"checkpoint": str(path), "ppo_updates": manifest["ppo_updates"],
@@ -347,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--split", default="train", choices=["train", "holdout"], help="the --corpus split")
     ev.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
     ev.add_argument("--checkpoint", default=None,
-                    help="expert folder (default data/checkpoints/expert_full_body or expert_hoi_<object>)")
+                    help="expert folder (default data/checkpoints/expert_full_body[_cpu] or expert_hoi_<object>[_cpu])")
     ev.add_argument("--object", default=None, help="the HOI expert's object (default: the clips')")
     ev.add_argument("--backend", default="c", choices=["c", "mjx"],
                     help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU)")

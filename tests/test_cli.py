@@ -1,5 +1,7 @@
 import json
 
+import pytest
+
 from hoijax.cli import main
 
 
@@ -17,12 +19,35 @@ def test_describe_rejects_unknown_object(capsys):
     assert "unknown object 'chair'" in capsys.readouterr().err
 
 
-def test_eval_expert_without_a_trained_expert_is_a_one_line_error(capsys):
+def test_eval_expert_without_a_trained_expert_is_a_one_line_error(capsys, monkeypatch, tmp_path):
+    import hoijax.experts.shipped as shipped
     from hoijax.cli import main
 
+    monkeypatch.setattr(shipped, "CHECKPOINTS", tmp_path)  # a clone that ships no expert
     assert main(["eval-expert", "--expert", "full_body", "--clips", "deepmimic_run"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "no trained 'full_body' expert is shipped yet" in err
+
+
+def test_eval_expert_rejects_a_checkpoint_for_pd(capsys):
+    from hoijax.cli import main
+
+    assert main(["eval-expert", "--checkpoint", "data/checkpoints/expert_full_body_cpu",
+                 "--clips", "deepmimic_run"]) == 2
+    assert "needs --expert full_body or hoi" in capsys.readouterr().err
+
+
+def test_default_checkpoint_finds_the_cpu_variant(tmp_path):
+    from hoijax.experts.shipped import default_checkpoint
+
+    (tmp_path / "expert_full_body_cpu").mkdir()
+    (tmp_path / "expert_full_body_cpu" / "policy.msgpack").write_bytes(b"")
+    assert default_checkpoint("full_body", root=tmp_path) == tmp_path / "expert_full_body_cpu"
+    (tmp_path / "expert_full_body").mkdir()
+    (tmp_path / "expert_full_body" / "policy.msgpack").write_bytes(b"")
+    assert default_checkpoint("full_body", root=tmp_path) == tmp_path / "expert_full_body"
+    with pytest.raises(FileNotFoundError, match="'hoi' expert"):
+        default_checkpoint("hoi", "smallbox", root=tmp_path)
 
 
 def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):

@@ -141,6 +141,20 @@ def _value_template(value_hidden, obs_size: int) -> dict:
     return init_value(jax.random.PRNGKey(0), PPOConfig(value_hidden=tuple(value_hidden)), obs_size)
 
 
+def default_checkpoint(expert: str, object_name: str | None = None, root: Path | None = None) -> Path:
+    """The shipped folder of an expert: `expert_<name>` (a GPU run) if present, else `expert_<name>_cpu`."""
+    if expert not in LAYOUT:
+        raise ValueError(f"unknown expert {expert!r}; expected full_body or hoi")
+    if expert == "hoi" and not object_name:
+        raise ValueError("the hoi expert's default checkpoint needs an object name")
+    root = CHECKPOINTS if root is None else Path(root)
+    name = "expert_full_body" if expert == "full_body" else f"expert_hoi_{object_name}"
+    for path in (root / name, root / f"{name}_cpu"):
+        if (path / "policy.msgpack").exists():
+            return path
+    raise FileNotFoundError(f"no trained {expert!r} expert is shipped yet ({root}/{name}[_cpu] has no policy.msgpack)")
+
+
 def load_value(path: Path) -> tuple[tuple[int, ...], dict] | None:
     """(widths, params) of the value net a shipped checkpoint holds (float32), or None for one exported
     without it (before session 17)."""
