@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STYLE ?= jump
 OBJ ?= largetable
-export HOIJAX_DATA ?= $(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external)
+export HOIJAX_DATA ?= $(if $(wildcard data/external),$(CURDIR)/data/external,$(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external))
 export MUJOCO_GL ?= egl
 
 .PHONY: setup test lint bench gpu-wheels gpu-carry describe fit-skeleton render data plan planner-pack expert-cpu

@@ -104,7 +104,8 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
-    p.add_argument("--clips", default=None, help="comma-separated name parts: train on the matching clips only")
+    p.add_argument("--clips", default=None,
+                   help="comma-separated name parts: train on the matching corpus clips only (full body)")
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process / multi-host runs)")
     p.add_argument("--num-processes", type=int, default=1)
     p.add_argument("--process-id", type=int, default=0)
@@ -113,6 +114,10 @@ def main(argv=None) -> int:
         p.error("--expert full_body needs --corpus")
     if a.expert == "hoi" and a.pack is None:
         p.error("--expert hoi needs --pack (write one with `pack-hoi`)")
+    if a.expert == "hoi" and a.clips:
+        p.error(f"--clips {a.clips!r} selects full-body corpus clips; an HOI run trains on its whole --pack")
+    if a.lr is not None and a.lr <= 0:
+        p.error(f"--lr {a.lr}: the learning rate must be positive")
     from hoijax.compile_cache import enable_compilation_cache
 
     enable_compilation_cache()  # a resumed run loads its compiled step instead of compiling it again
@@ -139,7 +144,7 @@ def main(argv=None) -> int:
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
                               num_epochs=a.epochs, reset_pool=a.reset_pool, value_hidden=widths(a.value_hidden),
                               kl_threshold=a.kl_threshold,
-                              **({"learning_rate": a.lr} if a.lr else {}))
+                              **({"learning_rate": a.lr} if a.lr is not None else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,

@@ -353,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--split", default="train", choices=["train", "holdout"], help="the --corpus split")
     ev.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
     ev.add_argument("--checkpoint", default=None,
-                    help="expert folder (default data/checkpoints/expert_full_body[_cpu] or expert_hoi_<object>[_cpu])")
+                    help="expert folder (default: data/checkpoints/expert_full_body[_cpu] or "
+                         "expert_hoi_<object>[_cpu])")
     ev.add_argument("--object", default=None, help="the HOI expert's object (default: the clips')")
     ev.add_argument("--backend", default="c", choices=["c", "mjx"],
                     help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU)")

@@ -27,6 +27,21 @@ def _toy(T=31, fps=30.0, with_object=True):
 def test_from_arrays_rejects_bad_shapes():
     with pytest.raises(ValueError, match="clip x: dof has shape"):
         C.from_arrays("x", 30, np.zeros((5, 3)), np.zeros((5, 4)), np.zeros((5, 152)))
+    ok = (np.zeros((5, 3)), np.zeros((5, 4)), np.zeros((5, 153)))
+    with pytest.raises(ValueError, match="object_pos and object_quat come together"):
+        C.from_arrays("x", 30, *ok, object_pos=np.zeros((5, 3)))
+    with pytest.raises(ValueError, match=r"body_contact has shape \(5, 51\)"):
+        C.from_arrays("x", 30, *ok, body_contact=np.zeros((5, 51), bool))
+    with pytest.raises(ValueError, match="object_quat has shape"):
+        C.from_arrays("x", 30, *ok, object_pos=np.zeros((5, 3)), object_quat=np.zeros((4, 4)))
+
+
+def test_build_library_rejects_bad_weights():
+    from hoijax.body.skeleton import fitted_skeleton
+    from hoijax.data.library import build_library
+
+    with pytest.raises(ValueError, match=r"clip weights \[0.0\]"):
+        build_library([_toy()], fitted_skeleton().offsets, weights=[0.0])
 
 
 def test_resample_interpolates_positions_and_rotations():

@@ -33,6 +33,12 @@ class HumanoidConfig:
     torque_limit_scale: float = 1.0  # torque limit = scale * kp * 1 rad (the reference sets none)
     friction: float = 1.0
 
+    def __post_init__(self):
+        if self.skeleton not in ("fitted", "neutral"):
+            raise ValueError(f"HumanoidConfig.skeleton {self.skeleton!r}; expected 'fitted' or 'neutral'")
+        if self.hands not in ("articulated", "rigid"):
+            raise ValueError(f"HumanoidConfig.hands {self.hands!r}; expected 'articulated' or 'rigid'")
+
 
 def _skeleton(cfg: HumanoidConfig) -> Skeleton:
     return fitted_skeleton() if cfg.skeleton == "fitted" else neutral_skeleton()

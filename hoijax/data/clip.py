@@ -51,9 +51,14 @@ def from_arrays(name: str, fps: float, root_pos, root_quat, dof, *, text: str = 
                 object_pos=None, object_quat=None, body_contact=None, object_contact=None) -> MotionClip:
     """Build a clip, filling absent contacts with False; validates shapes with a one-line error."""
     T = len(root_pos)
-    for label, arr, width in (("root_pos", root_pos, 3), ("root_quat", root_quat, 4), ("dof", dof, 153)):
-        if np.shape(arr) != (T, width):
-            raise ValueError(f"clip {name}: {label} has shape {np.shape(arr)}, expected ({T}, {width})")
+    if (object_pos is None) != (object_quat is None):
+        raise ValueError(f"clip {name}: object_pos and object_quat come together (one of them is None)")
+    for label, arr, shape in (("root_pos", root_pos, (T, 3)), ("root_quat", root_quat, (T, 4)),
+                              ("dof", dof, (T, 153)), ("object_pos", object_pos, (T, 3)),
+                              ("object_quat", object_quat, (T, 4)), ("body_contact", body_contact, (T, 52)),
+                              ("object_contact", object_contact, (T,))):
+        if arr is not None and np.shape(arr) != shape:
+            raise ValueError(f"clip {name}: {label} has shape {np.shape(arr)}, expected {shape}")
     bc = np.zeros((T, 52), bool) if body_contact is None else np.asarray(body_contact, bool)
     oc = np.zeros(T, bool) if object_contact is None else np.asarray(object_contact, bool)
     f = lambda a: None if a is None else np.asarray(a, np.float32)

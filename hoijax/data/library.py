@@ -49,6 +49,9 @@ def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibra
     """Stack clips (all at one fps) into padded arrays; padding repeats each clip's last frame."""
     if not clips:
         raise ValueError("build_library needs at least one clip")
+    w = np.ones(len(clips)) if weights is None else np.asarray(weights, np.float64)
+    if w.shape != (len(clips),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError(f"clip weights {w.tolist()}: need {len(clips)} finite values >= 0 with a positive sum")
     fps = {c.fps for c in clips}
     if len(fps) != 1:
         raise ValueError(f"clips have different fps {sorted(fps)}: resample them first")
@@ -69,7 +72,6 @@ def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibra
         for k, v in vals.items():
             cols[k].append(pad(v))
     stacked = {k: jp.asarray(np.stack(v)) for k, v in cols.items()}
-    w = np.ones(len(clips)) if weights is None else np.asarray(weights, np.float64)
     return MotionLibrary(**stacked, has_object=jp.asarray([c.has_object for c in clips]),
                          length=jp.asarray([c.num_frames for c in clips], jp.int32),
                          weight=jp.asarray(w / w.sum(), jp.float32), fps=clips[0].fps,

@@ -78,6 +78,10 @@ class SuccessRule:
     min_root_height: float = 0.0
     max_object_error: float | None = None  # m; None: the object is not judged
 
+    def __post_init__(self):
+        if self.body_reduce not in ("max", "mean"):
+            raise ValueError(f"SuccessRule.body_reduce {self.body_reduce!r}; expected 'max' or 'mean'")
+
 
 PHC_RULE = SuccessRule()
 HOI_RULE = SuccessRule("mean", 0.5, 0.3, 0.3)

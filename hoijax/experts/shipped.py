@@ -152,7 +152,8 @@ def default_checkpoint(expert: str, object_name: str | None = None, root: Path |
     for path in (root / name, root / f"{name}_cpu"):
         if (path / "policy.msgpack").exists():
             return path
-    raise FileNotFoundError(f"no trained {expert!r} expert is shipped yet ({root}/{name}[_cpu] has no policy.msgpack)")
+    raise FileNotFoundError(f"no trained {expert!r} expert is shipped yet "
+                            f"({root}/{name}[_cpu] has no policy.msgpack)")
 
 
 def load_value(path: Path) -> tuple[tuple[int, ...], dict] | None:

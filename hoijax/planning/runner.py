@@ -1,7 +1,7 @@
 """`hoijax plan` / `make plan`: N plans for a style x interaction category, written as .npz + .mcap + PNG.
 
-The HOI prior is a real OMOMO clip of the category's object when the data root has one (largetable,
-smallbox) and the category allows it, else the procedural prior of the category (the embedded default).
+The HOI prior is a real OMOMO clip when the data root has one and `REAL_PRIOR` names one for the category
+(largetable carry and overhead), else the procedural prior of the category (the embedded default).
 The N plans are one vmapped call of the jitted planner; each gets the planning metrics of Table 1.
 """
 

@@ -324,6 +324,7 @@ def train(run_dir: Path, corpus_path: Path, text_embed, cfg: PlannerConfig = Pla
     update = make_update(cfg, corpus, norm)
     run_dir.mkdir(parents=True, exist_ok=True)
     t0, last = time.perf_counter(), time.perf_counter()
+    last_step = int(state.step)
     logf = open(run_dir / "log.jsonl", "a")
     try:
         while int(state.step) < steps:
@@ -331,10 +332,10 @@ def train(run_dir: Path, corpus_path: Path, text_embed, cfg: PlannerConfig = Pla
             step = int(state.step)
             if step % log_every == 0 or step == steps:
                 m = {k: float(v) for k, v in jax.device_get(m).items()}
-                now = time.perf_counter()
-                row = {"step": step, **m, "steps_per_s": round(log_every / (now - last), 2),
+                now = time.perf_counter()  # the steps since the last row: fewer than log_every after a resume
+                row = {"step": step, **m, "steps_per_s": round((step - last_step) / (now - last), 2),
                        "wall_s": round(now - t0, 1)}
-                last = now
+                last, last_step = now, step
                 logf.write(json.dumps(row) + "\n")
                 logf.flush()
                 log(f"[planner] {json.dumps(row)}")

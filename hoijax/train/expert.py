@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jp
 import numpy as np
 
+from hoijax import atomic
 from hoijax.body import names
 from hoijax.data.clip import from_arrays
 from hoijax.data.library import MotionLibrary, build_library
@@ -311,7 +312,7 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     if fresh and init is not None:
         s, _ = init_from(s, Path(init), pcfg, cfg.ppo.value_hidden, log)
         if mining and (Path(init) / SAMPLING_FILE).exists() and not (run_dir / SAMPLING_FILE).exists():
-            (run_dir / SAMPLING_FILE).write_bytes((Path(init) / SAMPLING_FILE).read_bytes())
+            atomic.write_bytes(run_dir / SAMPLING_FILE, (Path(init) / SAMPLING_FILE).read_bytes())
     log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
         f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),

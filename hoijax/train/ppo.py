@@ -88,7 +88,7 @@ class PPOState:
     env_state: object  # the batched env State
     key: jax.Array
     updates: jax.Array  # number of PPO updates done
-    env_steps: jax.Array  # control steps simulated (all envs)
+    env_steps: jax.Array  # control steps simulated (all envs); int32: at most 2**31 - 1, 16k updates of 4096 x 32
 
 
 def _value_net(cfg: PPOConfig) -> MLP:
