@@ -2,6 +2,7 @@ import dataclasses
 
 import mujoco
 import numpy as np
+import pytest
 
 from hoijax.assets import humanoid as hum
 from hoijax.assets.scene import SceneConfig, build_model
@@ -61,4 +62,6 @@ def test_rigid_hands_variant():
 def test_integrator_and_timing():
     m = build_model(None)
     assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    assert SceneConfig().n_substeps * m.opt.timestep == SceneConfig().ctrl_dt
+    assert m.opt.timestep == 1 / 120 and SceneConfig().n_substeps == 4  # the paper's 120 Hz physics, 30 Hz control
+    with pytest.raises(ValueError, match="not a multiple of sim_dt"):
+        _ = SceneConfig(ctrl_dt=0.03).n_substeps

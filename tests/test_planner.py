@@ -253,5 +253,14 @@ def test_plan_obeys_inpainting_and_carries_the_object(tmp_path, corpus_path, pri
     np.testing.assert_allclose(late0[n_onset:][:, held],
                                np.repeat(ref[n_onset:n_onset + 1, held], W - n_onset, 0), atol=1e-6)
     assert np.abs((late0 - dof)[n_onset + 1:][:, free]).max() > 1e-3
+    # x_t-space (RePaint) inpainting: the same guarantees, and another chain than x0-space editing's
+    xt0 = np.asarray(make_planner(TINY, norm, skel.offsets, SamplingConfig(respace=4, inpaint_space="xt"))(
+        state.ema, prior, text, keys[0]).dof)
+    np.testing.assert_allclose(xt0[:n_onset], ref[:n_onset], atol=1e-6)
+    np.testing.assert_allclose(xt0[n_onset:][:, held], np.repeat(ref[n_onset:n_onset + 1, held], W - n_onset, 0),
+                               atol=1e-6)
+    assert np.abs((xt0 - dof)[n_onset + 1:][:, free]).max() > 1e-3
+    with pytest.raises(ValueError, match="inpaint_space"):
+        make_planner(TINY, norm, skel.offsets, SamplingConfig(inpaint_space="x1"))
     with pytest.raises(ValueError, match="inpaint_from_t"):
         make_planner(TINY, norm, skel.offsets, SamplingConfig(inpaint_from_t=0))

@@ -102,7 +102,8 @@ def test_gae_by_hand():
     a1 = 0.0 - 0.2  # terminal: no bootstrap
     a0 = (1.0 + 0.9 * 0.2 - 0.5) + 0.9 * 0.8 * a1
     np.testing.assert_allclose(adv[:, 0], [a0, a1, a2], rtol=1e-6)
-    np.testing.assert_allclose(ret, adv + v)
+    # the value targets are the lambda-returns, by hand: the terminal step's is its reward
+    np.testing.assert_allclose(ret[:, 0], [a0 + 0.5, 0.0, 2.0 + 0.9 * 0.3], rtol=1e-6)
 
 
 def test_ppo_learns_to_reach():
@@ -125,7 +126,6 @@ def test_ppo_learns_to_reach():
     s1, _ = update(s1)
     for a, b in zip(jax.tree.leaves(s1.policy), jax.tree.leaves(s2.policy), strict=True):
         np.testing.assert_array_equal(a, b)
-    assert dataclasses.is_dataclass(cfg)
     # an update returns the types it was given (shape, dtype, weak type): the second call does not retrace
     aval = lambda t: [(x.shape, x.dtype, getattr(x, "weak_type", False)) for x in jax.tree.leaves(t)]
     s0 = init(jax.random.PRNGKey(0))
