@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from hoijax.body import names
+from hoijax.body import rotations as rot
 from hoijax.body.skeleton import fitted_skeleton
 from hoijax.data import clip as C
 from hoijax.data.library import build_library, reference_at, sample_start
@@ -112,7 +113,11 @@ def test_yaw_translate_moves_body_and_object_rigidly():
     np.testing.assert_allclose(np.asarray(y.root_pos)[-1, :2], [-0.2 + 1.0, 1.0 + 2.0], atol=1e-5)
     d0 = np.asarray(c.object_pos) - np.asarray(c.root_pos)
     d1 = np.asarray(y.object_pos) - np.asarray(y.root_pos)
-    np.testing.assert_allclose(np.linalg.norm(d0, axis=1), np.linalg.norm(d1, axis=1), atol=1e-5)
+    # the object keeps its place and orientation relative to the body: turned 90 deg about z with it
+    np.testing.assert_allclose(d1, np.stack([-d0[:, 1], d0[:, 0], d0[:, 2]], 1), atol=1e-5)
+    rel = lambda c: np.asarray(rot.quat_mul(rot.quat_conj(jp.asarray(c.root_quat)), jp.asarray(c.object_quat)))
+    r0, r1 = rel(c), rel(y)
+    np.testing.assert_allclose(np.abs(np.sum(r0 * r1, -1)), 1.0, atol=1e-5)  # the same rotation (q or -q)
 
 
 def test_library_reference_at_interpolates_and_pads():

@@ -27,13 +27,19 @@ def test_hull_caps_hold_for_every_object(name, data_root):
         assert (m.mesh_vertnum <= caps.max_vertices).all()
 
 
-def test_real_mesh_hulls_cover_the_mesh(data_root):
+def test_real_mesh_hulls_cover_the_mesh(data_root, monkeypatch):
     o = load_object("largetable")
     assert o.source.startswith("mesh:")
     v = np.concatenate(o.hulls)
     lo, hi = o.render_mesh.bounds
     np.testing.assert_allclose(v.min(0), lo, atol=0.02)
     np.testing.assert_allclose(v.max(0), hi, atol=0.02)
+    import coacd
+
+    def no_decomposition(*_, **__):
+        raise AssertionError("CoACD ran again: the on-disk cache was not used")
+
+    monkeypatch.setattr(coacd, "run_coacd", no_decomposition)
     again = load_object("largetable")  # from the on-disk cache
     assert all(np.array_equal(a, b) for a, b in zip(o.hulls, again.hulls, strict=True))
 
