@@ -118,6 +118,8 @@ def test_ppo_learns_to_reach():
         s, m = update(s)
         rewards.append(float(m["reward"]))
     assert int(s.updates) == 40 and int(s.env_steps) == 40 * 64 * 16
+    far, _ = update(s.replace(env_steps=jp.asarray(2.0 ** 31, jp.float32)))  # where an int32 count wraps
+    assert int(far.env_steps) == 2 ** 31 + 64 * 16
     assert np.mean(rewards[-5:]) > np.mean(rewards[:5]) + 0.25, rewards  # it learned to move to the goal
     # same key -> same training
     s2 = init(jax.random.PRNGKey(0))

@@ -88,7 +88,9 @@ class PPOState:
     env_state: object  # the batched env State
     key: jax.Array
     updates: jax.Array  # number of PPO updates done
-    env_steps: jax.Array  # control steps simulated (all envs); int32: at most 2**31 - 1, 16k updates of 4096 x 32
+    # control steps simulated (all envs). float32, not int32 (which wraps at 2**31, 16k updates of 4096 x 32):
+    # sums of a batch of 2**k * odd steps stay exact up to 2**(24 + k), 2**41 for 4096 envs x 32 steps
+    env_steps: jax.Array
 
 
 def _value_net(cfg: PPOConfig) -> MLP:
@@ -244,7 +246,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         reset_all = jax.jit(reset_all)
         env_state = reset_all(jax.random.split(k_env, cfg.num_envs), data0)
         return PPOState(policy, value, norm, opt.init((policy, value)), env_state, k_run, jp.zeros((), jp.int32),
-                        jp.zeros((), jp.int32))
+                        jp.zeros((), jp.float32))
 
     def value_fn(value, norm, obs):
         return value_net.apply({"params": value}, normalize(norm, obs))[..., 0]
