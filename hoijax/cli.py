@@ -244,9 +244,7 @@ def _eval_expert(args) -> int:
         from hoijax.experts.shipped import default_checkpoint, load_expert
 
         if args.checkpoint:
-            path = Path(args.checkpoint)
-            if not (path / "policy.msgpack").exists():
-                raise ValueError(f"--checkpoint {path} has no policy.msgpack")
+            path = Path(args.checkpoint)  # load_expert names a folder without policy.msgpack
         else:
             try:
                 path = default_checkpoint(args.expert, obj)
