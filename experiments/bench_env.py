@@ -93,6 +93,7 @@ def bench(variant: str, cfg, batch: int, steps: int, repeats: int, object_name: 
         "nefc": int(state.data._impl.efc_J.shape[-2]),
         "done_frac": float(jp.mean(state.done)), "card": _card(), "jax": jax.__version__,
         "backend": jax.default_backend(), "date": time.strftime("%Y-%m-%d"),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),  # e.g. --xla_gpu_triton_gemm_any=true changes the row
     }
 
 

@@ -57,3 +57,27 @@ def test_pack_skips_a_checkpoint_whose_shard_is_gone(tmp_path):
     r = _pack(tmp_path, SNAP_TRIES="1")
     assert r.returncode == 0, r.stderr
     assert "no consistent checkpoint" in r.stdout and _unpacked(tmp_path) == {}
+
+
+def test_halt_stops_a_trainer_and_clears_its_stop_file(tmp_path):
+    """`halt RUN` touches RUN/STOP, waits until the trainer (found by its --run-dir) has exited, then
+    removes STOP so a later `start` resumes it; the calling shell survives (no self-matching pkill)."""
+    import sys
+    import time
+
+    run = tmp_path / "runs" / "planner"
+    run.mkdir(parents=True)
+    trainer = subprocess.Popen([sys.executable, "-c",
+                                "import pathlib, sys, time\n"
+                                "d = pathlib.Path(sys.argv[2])\n"
+                                "while not (d / 'STOP').exists(): time.sleep(0.1)\n"
+                                "time.sleep(0.5); (d / 'saved').write_text('step 9')\n",
+                                "--run-dir", str(run), "--minutes", "60"])
+    time.sleep(0.5)
+    assert trainer.poll() is None
+    r = subprocess.run(["bash", str(SCRIPT), "halt", "planner"], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "HOIJAX_RUNS": str(tmp_path / "runs"), "OUT": str(tmp_path / "out")})
+    assert r.returncode == 0, r.stderr
+    assert "halted: planner" in r.stdout
+    assert trainer.poll() == 0 and (run / "saved").read_text() == "step 9"  # returned after it saved + exited
+    assert not (run / "STOP").exists()
