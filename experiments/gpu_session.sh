@@ -14,6 +14,8 @@
 #   bash experiments/gpu_session.sh stop SECS RUN...       # after SECS touch RUN/STOP, wait for exit, pack
 #   bash experiments/gpu_session.sh halt RUN...            # stop RUN (it saves) without packing
 #
+# PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
+# "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
 # RUNS (default "planner expert_full hoi_largetable") picks the trainers; BENCH=1 runs the benchmarks
 # before training, BENCH=env the env benchmark (VARIANTS, BATCHES, ENV_SECS each) while the experts set up.
 # A run resumes from .devcarry/resume/<run>/ (a `weights.*` checkpoint brought back by an
@@ -117,7 +119,7 @@ start() {
   # 270 s in), and the planner, which uses the card at once, starts after it
   [ "${BENCH:-0}" = env ] && bench_env "${ENV_SECS:-120}"
   [[ " $RUNS " == *" planner "* ]] && launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/planner" --minutes 60 --ckpt-every 1000
+    --run-dir "$R/planner" --minutes 60 --ckpt-every 1000 ${PLANNER_ARGS:-}
   return 0
 }
 

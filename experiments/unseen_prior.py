@@ -27,11 +27,14 @@ def main(argv=None) -> int:
     p.add_argument("--scale", type=float, default=0.8, help="object extents x this for the unseen prior")
     p.add_argument("--timing", type=float, nargs=3, default=[0.7, 0.8, 2.5], metavar=("REACH", "LIFT", "HOLD"),
                    help="seconds of reach, lift and hold of the unseen prior")
+    p.add_argument("--lead-s", type=float, default=1.0,
+                   help="seconds of the prior kept before its first contact (prepare_prior's lead_s)")
     p.add_argument("--n", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
-    if a.scale <= 0 or min(a.timing) <= 0 or a.n < 1:
-        raise SystemExit(f"--scale {a.scale}, --timing {a.timing} and --n {a.n} must be positive")
+    if a.scale <= 0 or min(a.timing) <= 0 or a.n < 1 or a.lead_s < 0:
+        raise SystemExit(f"--scale {a.scale}, --timing {a.timing}, --n {a.n} must be positive, "
+                         f"--lead-s {a.lead_s} not negative")
 
     import jax
     import jax.numpy as jp
@@ -62,7 +65,7 @@ def main(argv=None) -> int:
         for label, clip in priors.items():
             # the unseen prior's object is the scaled procedural shape; its anchors come from that shape
             surface = obj.surface_points * (a.scale if label.startswith("unseen") else 1.0)
-            prior = prepare_prior(clip, skel.offsets, surface, cfg.window, hands=cat.hands)
+            prior = prepare_prior(clip, skel.offsets, surface, cfg.window, hands=cat.hands, lead_s=a.lead_s)
             for style in a.styles:
                 text = style_prompt(style, category)
                 plans = plan_fn(params, prior, jp.asarray(encode([text])[0]), keys)
@@ -71,8 +74,10 @@ def main(argv=None) -> int:
                     pl = jax.tree.map(lambda x, i=i: np.asarray(x[i]), plans)
                     mclip = plan_clip(pl, f"plan_{i}", text, cat.object_name)
                     rows.append(plan_metrics(mclip, skel.offsets, surface, int(pl.n_onset), hands=cat.hands))
-                print(json.dumps({"category": category, "prior": label, "style": style,
-                                  **{c: round(float(np.mean([r[c] for r in rows])), 2) for c in cols}}), flush=True)
+                print(json.dumps({"category": category, "prior": label, "lead_s": a.lead_s,
+                                  "n_onset": int(prior.n_onset), "style": style,
+                                  **{c: round(float(np.mean([r[c] for r in rows])), 2) for c in cols}}),
+                      flush=True)
     return 0
 
 
