@@ -71,6 +71,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs/plan_table"))
     p.add_argument("--inpaint-from-t", type=int, default=1000,
                    help="eq. (1) acts at steps with t below this (1000: every step, the paper's)")
+    p.add_argument("--hold-from-t", type=int, default=None,
+                   help="the J_int hold of eq. (1) at steps with t below this; the prefix keeps --inpaint-from-t")
     p.add_argument("--styles", nargs="+", default=STYLES)
     p.add_argument("--categories", nargs="+", default=CATEGORIES)
     p.add_argument("--corpus", type=Path, default=None,
@@ -95,7 +97,8 @@ def main(argv=None) -> int:
     for style in a.styles:
         for cat in a.categories:
             out = run_plans(PlanRequest(style=style, obj=cat, n=a.n, respace=a.respace, checkpoint=ckpt,
-                                        inpaint_from_t=a.inpaint_from_t, out=a.out / f"{style}_{cat}",
+                                        inpaint_from_t=a.inpaint_from_t, hold_from_t=a.hold_from_t,
+                                        out=a.out / f"{style}_{cat}",
                                         render=cat == a.categories[0]))
             m = json.loads((out / "metrics.json").read_text())
             table.append({"style": style, "category": cat, "prior": m["prior"],

@@ -196,7 +196,8 @@ def _plan(args) -> int:
 
     req = PlanRequest(style=args.style, obj=args.obj, n=args.n, seed=args.seed,
                       respace=None if args.respace == 0 else args.respace, guidance=args.guidance,
-                      inpaint_space=args.inpaint_space, inpaint_from_t=args.inpaint_from_t, baseline=args.baseline,
+                      inpaint_space=args.inpaint_space, inpaint_from_t=args.inpaint_from_t,
+                      hold_from_t=args.hold_from_t, baseline=args.baseline,
                       out=Path(args.out) if args.out else None,
                       checkpoint=Path(args.checkpoint) if args.checkpoint else PlanRequest().checkpoint,
                       render=not args.no_render, prefer_real=not args.procedural)
@@ -334,6 +335,9 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--inpaint-space", default="x0", choices=["x0", "xt"])
     pl.add_argument("--inpaint-from-t", type=int, default=1000,
                     help="apply eq. (1) at the denoising steps with t below this (1000: every step, the paper's)")
+    pl.add_argument("--hold-from-t", type=int, default=None,
+                    help="hold J_int from the onset only at steps with t below this; the prefix keeps "
+                         "--inpaint-from-t (default: the same step)")
     pl.add_argument("--baseline", action="store_true", help="the MDM baseline: no inpainting, no object")
     pl.add_argument("--procedural", action="store_true", help="use the procedural prior even if OMOMO is present")
     pl.add_argument("--checkpoint", default=None, help="planner checkpoint folder (default: the shipped one)")

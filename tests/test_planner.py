@@ -262,5 +262,15 @@ def test_plan_obeys_inpainting_and_carries_the_object(tmp_path, corpus_path, pri
     assert np.abs((xt0 - dof)[n_onset + 1:][:, free]).max() > 1e-3
     with pytest.raises(ValueError, match="inpaint_space"):
         make_planner(TINY, norm, skel.offsets, SamplingConfig(inpaint_space="x1"))
+    # the J_int hold only at the last step, the prefix at every step: the decoded plan still holds both exactly
+    # (eq. 1 on the hinges after decoding), and the chain differs from the paper's in the free joints
+    hold_late = np.asarray(make_planner(TINY, norm, skel.offsets, SamplingConfig(respace=4, hold_from_t=1))(
+        state.ema, prior, text, keys[0]).dof)
+    np.testing.assert_allclose(hold_late[:n_onset], ref[:n_onset], atol=1e-6)
+    np.testing.assert_allclose(hold_late[n_onset:][:, held],
+                               np.repeat(ref[n_onset:n_onset + 1, held], W - n_onset, 0), atol=1e-6)
+    assert np.abs((hold_late - dof)[n_onset + 1:][:, free]).max() > 1e-3
     with pytest.raises(ValueError, match="inpaint_from_t"):
         make_planner(TINY, norm, skel.offsets, SamplingConfig(inpaint_from_t=0))
+    with pytest.raises(ValueError, match="hold_from_t"):
+        make_planner(TINY, norm, skel.offsets, SamplingConfig(hold_from_t=1001))

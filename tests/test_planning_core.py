@@ -89,6 +89,26 @@ def test_inpainting_masks_and_operator_eq_1_2():
     assert {names.DOF_NAMES[i].rsplit("_", 1)[0] for i in I.J_INT_DOF} == set(names.J_INT)
 
 
+def test_inpainting_halves_switch_separately():
+    """prefix / held switch eq. (2)'s two parts: the whole body before the onset, J_int held after it."""
+    T, W, onset = 6, 5, 3
+    q_ref = jp.asarray(np.arange(T * W, dtype=np.float32).reshape(T, W))
+    x = -jp.ones((T, W))
+    cols = jp.array([1, 3])
+    prefix_only = np.asarray(I.inpaint(x, q_ref, onset, cols, prefix=True, held=False))
+    np.testing.assert_array_equal(prefix_only[:3], np.asarray(q_ref)[:3])
+    np.testing.assert_array_equal(prefix_only[3:], -1)  # J_int after the onset is free
+    held_only = np.asarray(I.inpaint(x, q_ref, onset, cols, prefix=False, held=True))
+    np.testing.assert_array_equal(held_only[:3], -1)  # the prefix is free
+    np.testing.assert_array_equal(held_only[3:, [1, 3]], np.repeat(np.asarray(q_ref)[3:4, [1, 3]], 3, 0))
+    np.testing.assert_array_equal(held_only[3:, [0, 2, 4]], -1)
+    np.testing.assert_array_equal(np.asarray(I.inpaint(x, q_ref, onset, cols, False, False)), -1)
+    # traced switches (the sampler's per-step flags) give the same as Python bools
+    f = jax.jit(lambda p, h: I.inpaint(x, q_ref, onset, cols, p, h))
+    np.testing.assert_array_equal(np.asarray(f(True, False)), prefix_only)
+    np.testing.assert_array_equal(np.asarray(f(True, True)), np.asarray(I.inpaint(x, q_ref, onset, cols)))
+
+
 def test_kabsch_recovers_a_rigid_transform_and_handles_reflections_and_collinear_points():
     key = jax.random.PRNGKey(3)
     src = jax.random.normal(key, (12, 3))

@@ -33,15 +33,21 @@ def inpainting_target(q_ref, n_onset) -> jax.Array:
     return q_ref[idx]
 
 
-def inpaint(x, q_ref, n_onset, int_columns) -> jax.Array:
-    """Eq. (1): x with the prior's values written where the eq. (2) mask is set. x, q_ref: (T, width)."""
+def inpaint(x, q_ref, n_onset, int_columns, prefix=True, held=True) -> jax.Array:
+    """Eq. (1): x with the prior's values written where the eq. (2) mask is set. x, q_ref: (T, width).
+
+    prefix / held (bools, may be traced) switch eq. (2)'s two parts: the whole body before n_onset, and J_int
+    held from n_onset on. Both on (the default) is eq. (1); a sampler may impose them from different steps.
+    """
+    n = jp.arange(x.shape[0])[:, None]
     mask = inpainting_mask(x.shape[0], x.shape[-1], n_onset, int_columns)
+    mask = mask & jp.where(n < n_onset, jp.asarray(prefix), jp.asarray(held))
     return jp.where(mask, inpainting_target(q_ref, n_onset), x)
 
 
-def inpaint_features(x, q_ref, n_onset):
+def inpaint_features(x, q_ref, n_onset, prefix=True, held=True):
     """Eq. (1) on planner features (T, NFEATS); J_int = the 6D rotations of the 8 interaction joints."""
-    return inpaint(x, q_ref, n_onset, J_INT_FEATURES)
+    return inpaint(x, q_ref, n_onset, J_INT_FEATURES, prefix, held)
 
 
 def inpaint_dof(dof, dof_ref, n_onset):

@@ -103,6 +103,9 @@ class SamplingConfig:
     # eq. (1) acts at the steps with t < inpaint_from_t; the default (every step) is the paper's. Lower values
     # let the text set the free joints' motion at the noisiest steps before the prior constrains the plan.
     inpaint_from_t: int = 1000
+    # the J_int hold of eq. (1) at the steps with t < hold_from_t, the prefix still at t < inpaint_from_t;
+    # None: the same step as the prefix. Separating them shows which half of the constraint sets the motion.
+    hold_from_t: int | None = None
 
 
 def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConfig = SamplingConfig()):
@@ -110,6 +113,9 @@ def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConf
     if not 1 <= sampling.inpaint_from_t <= cfg.diffusion.num_steps:
         raise ValueError(f"inpaint_from_t must be in [1, {cfg.diffusion.num_steps}], "
                          f"got {sampling.inpaint_from_t}")
+    hold_from_t = sampling.inpaint_from_t if sampling.hold_from_t is None else sampling.hold_from_t
+    if not 1 <= hold_from_t <= cfg.diffusion.num_steps:
+        raise ValueError(f"hold_from_t must be in [1, {cfg.diffusion.num_steps}], got {hold_from_t}")
     if sampling.inpaint_space not in ("x0", "xt"):
         raise ValueError(f"inpaint_space must be 'x0' or 'xt', got {sampling.inpaint_space!r}")
     model = Denoiser(cfg.denoiser)
@@ -128,15 +134,15 @@ def make_planner(cfg: PlannerConfig, norm: dict, offsets, sampling: SamplingConf
 
         x0_fn = D.guided(denoise, sampling.guidance)
         project = replace = None
-        active = lambda k: sched.timesteps[k] < sampling.inpaint_from_t
+        parts = lambda k: (sched.timesteps[k] < sampling.inpaint_from_t, sched.timesteps[k] < hold_from_t)
         if sampling.inpaint and sampling.inpaint_space == "x0":
             def project(x0, x_t, k):
-                return jp.where(active(k), I.inpaint_features(x0[0], ref, prior.n_onset)[None], x0)
+                return I.inpaint_features(x0[0], ref, prior.n_onset, *parts(k))[None]
         elif sampling.inpaint:
             def replace(x_prev, k):  # x_t space (RePaint): the known part of x_{k-1} is the prior noised to k-1
                 noise = jax.random.normal(jax.random.fold_in(k_n, k), ref.shape)
                 known = jp.where(k > 0, D.q_sample(sched, ref, jp.maximum(k - 1, 0), noise), ref)
-                return jp.where(active(k), I.inpaint_features(x_prev[0], known, prior.n_onset)[None], x_prev)
+                return I.inpaint_features(x_prev[0], known, prior.n_onset, *parts(k))[None]
         feats = D.sample(x0_fn, sched, (1, W, rep.NFEATS), k_s, project, replace_prev=replace)[0] * std + mean
         yaw0 = rep.heading(prior.root_quat[0])
         root_pos, root_quat, body_dof, foot = rep.decode(feats, 30.0, prior.root_pos[0], yaw0)

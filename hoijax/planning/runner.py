@@ -96,6 +96,7 @@ class PlanRequest:
     guidance: float = 2.5
     inpaint_space: str = "x0"
     inpaint_from_t: int = 1000  # SamplingConfig.inpaint_from_t
+    hold_from_t: int | None = None  # SamplingConfig.hold_from_t (None: as inpaint_from_t)
     baseline: bool = False  # the MDM baseline: no inpainting, no object
     out: Path | None = None
     checkpoint: Path = DEFAULT_CHECKPOINT
@@ -125,7 +126,7 @@ def run_plans(req: PlanRequest, log=print) -> Path:
     text = style_prompt(style, None if req.baseline else category)
     emb = jp.asarray(EmbeddingCache(load_text_encoder())([text])[0])
     sampling = SamplingConfig(req.respace, req.guidance, req.inpaint_space, inpaint=not req.baseline,
-                              inpaint_from_t=req.inpaint_from_t)
+                              inpaint_from_t=req.inpaint_from_t, hold_from_t=req.hold_from_t)
     plan_fn = jax.vmap(make_planner(cfg, norm, skel.offsets, sampling), (None, None, None, 0))
     keys = jax.random.split(jax.random.PRNGKey(req.seed), req.n)
     t0 = time.perf_counter()
@@ -155,6 +156,7 @@ def run_plans(req: PlanRequest, log=print) -> Path:
     summary = {"style": style, "category": category, "text": text, "prior": source, "n": req.n,
                "seed": req.seed, "respace": req.respace, "guidance": req.guidance, "baseline": req.baseline,
                "inpaint_space": req.inpaint_space, "inpaint_from_t": req.inpaint_from_t,
+               "hold_from_t": req.inpaint_from_t if req.hold_from_t is None else req.hold_from_t,
                "sample_s_incl_compile": round(sample_s, 2),
                "backend": jax.default_backend(), "checkpoint": str(req.checkpoint), "plans": rows}
     write_bytes(out / "metrics.json", json.dumps(summary, indent=1, default=float).encode())
