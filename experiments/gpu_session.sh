@@ -63,7 +63,7 @@ snapshot() {  # RUN -> $R/snap/RUN: its newest checkpoint (the index and the sha
       shards=$(python3 -c 'import json, sys; print(" ".join(json.load(open(sys.argv[1]))["shards"]))' \
         "$dst/weights.index.json") &&
       (cd "$src" && cp -p $shards "$dst"/) 2>/dev/null &&
-      { cp -p "$src"/config.json "$src"/log.jsonl "$dst"/ 2>/dev/null; return 0; }
+      { cp -p "$src"/config.json "$src"/log.jsonl "$src"/clip_sampling.json "$dst"/ 2>/dev/null; return 0; }
     sleep 4
   done
   rm -rf "$dst"; echo "$1: no consistent checkpoint after ${SNAP_TRIES:-30} tries"; return 1
@@ -108,16 +108,24 @@ seed() {  # RUN: start from .devcarry/resume/RUN when the device holds no checkp
 
 RUNS=${RUNS:-planner expert_full hoi_largetable}
 
+hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that object (float16, with its value net)
+  [ -e "data/checkpoints/expert_hoi_$1/manifest.json" ] && echo "--init-from data/checkpoints/expert_hoi_$1"
+}
+
 start() {
   [ "${BENCH:-0}" = 1 ] && bench 200 75 || install
   for run in $RUNS; do seed "$run"; done
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5
+  # HOI: at --kl-threshold 0.016 the rate sat at its 1e-7 floor and the reward stayed flat (session 26, 27 updates);
+  # at 0.2 it moved between 7e-7 and 8e-6 and the reward rose 0.17 -> 0.21 in 80 updates (docs/EXPERTS.md)
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
-    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5
+    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 1e-6 --kl-threshold 0.2 --action residual --failure-sampling 0.5 \
+    $(hoi_init largetable)
   # BENCH=env: the env benchmark runs while the experts build on the CPU (their first GPU update starts about
-  # 270 s in), and the planner, which uses the card at once, starts after it
-  [ "${BENCH:-0}" = env ] && bench_env "${ENV_SECS:-120}"
+  # 270 s in), and the planner, which uses the card at once, starts after it. Beside a building expert a variant
+  # needs more than 140 s (session 26: no row in 140 s each), hence 240
+  [ "${BENCH:-0}" = env ] && bench_env "${ENV_SECS:-240}"
   [[ " $RUNS " == *" planner "* ]] && launch planner python3 experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/planner" --minutes 60 --ckpt-every 1000 ${PLANNER_ARGS:-}
   return 0

@@ -15,6 +15,7 @@ def _run_dir(root: Path) -> Path:
     (run / "weights.g4-0.msgpack").write_bytes(b"the next save, not finished: its index is not written yet")
     (run / "config.json").write_text("{}")
     (run / "log.jsonl").write_text('{"update": 1}\n')
+    (run / "clip_sampling.json").write_text('{"hazard": [0.1]}')  # failure-sampling hazards
     (run / "ppo.g3-0.msgpack").write_bytes(b"optimizer state: not packed")
     (run / "weights.index.json").write_text('{"shards": ["weights.g3-0.msgpack"], "generation": 3, "meta": {}}')
     return run
@@ -44,7 +45,8 @@ def test_pack_returns_the_weights_checkpoint(tmp_path):
     assert r.returncode == 0, r.stderr
     got = _unpacked(tmp_path)
     assert got["expert_full/weights.g3-0.msgpack"] == (run / "weights.g3-0.msgpack").read_bytes()
-    assert {"expert_full/weights.index.json", "expert_full/config.json", "expert_full/log.jsonl"} <= set(got)
+    assert {"expert_full/weights.index.json", "expert_full/config.json", "expert_full/log.jsonl",
+            "expert_full/clip_sampling.json"} <= set(got)
     assert "expert_full/weights.g4-0.msgpack" not in got  # a shard no index names yet
     assert "expert_full/ppo.g3-0.msgpack" not in got  # the optimizer state stays on the device
     assert (tmp_path / "out" / "logs.tgz").exists()
