@@ -4,7 +4,9 @@
 
 Per body: joint positions from our FK vs MuJoCo's kinematics of the reference XML driven by the same
 angles (median error per body). Hand contact: in frames where a hand body's contact flag is set,
-the distance of the nearest flagged hand body to the object's mesh surface (median, share < 3 cm).
+the distance of the nearest flagged hand body to the object's mesh surface (median, share < 3 cm), over
+all of them and over the `lifted` ones (object more than 0.2 m above its lowest height in the clip), where
+the hands alone must hold the object up.
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ from hoijax.assets.reference import data_root, reference_body_positions
 from hoijax.body import names, skeleton
 from hoijax.body.fk import forward_kinematics
 from hoijax.data.omomo import load_bundle
-from hoijax.eval.hand_contact import hand_surface_distance
+from hoijax.eval.hand_contact import HAND_IDS, hand_surface_distance
+
+LIFT_M = 0.2  # a frame is `lifted` when the object is this far above its lowest height in the clip
 
 
 def reference_positions(c: dict) -> np.ndarray:
@@ -39,7 +43,7 @@ def main() -> None:
     refs = {k: reference_positions(c) for k, c in clips.items()}
     bodies = {"reference": None, "fitted": skeleton.fitted_skeleton(), "neutral": skeleton.neutral_skeleton()}
     for label, skel in bodies.items():
-        errs, dists = [], []
+        errs, dists, lifted = [], [], []
         for k, c in clips.items():
             if skel is None:
                 P = refs[k]
@@ -49,7 +53,10 @@ def main() -> None:
                                   jp.asarray(c["dof"], jp.float32))[0], np.float64)
             errs.append(np.linalg.norm(P - refs[k], axis=-1))
             dists.append(hand_surface_distance(P, c["body_contact"], c["object_pos"], c["object_quat"], mesh))
-        e, d = np.concatenate(errs), np.concatenate(dists)
+            z = np.asarray(c["object_pos"])[:, 2]
+            flagged = np.asarray(c["body_contact"])[:, HAND_IDS].any(1)  # the frames hand_surface_distance keeps
+            lifted.append((z > z.min() + LIFT_M)[flagged])
+        e, d, up = np.concatenate(errs), np.concatenate(dists), np.concatenate(lifted)
         med = np.median(e, axis=0)
         print(json.dumps({
             "body": label, "clips": len(clips), "contact_frames": int(len(d)),
@@ -57,7 +64,11 @@ def main() -> None:
             "worst_body": names.BODY_NAMES[int(med.argmax())],
             "mean_body_median_err_cm": round(100 * float(med.mean()), 2),
             "hand_contact_median_cm": round(100 * float(np.median(d)), 2),
-            "hand_contact_within_3cm_pct": round(100 * float((d < 0.03).mean()), 1)}))
+            "hand_contact_within_3cm_pct": round(100 * float((d < 0.03).mean()), 1),
+            "lifted_contact_frames": int(up.sum()),
+            "lifted_hand_contact_median_cm": round(100 * float(np.median(d[up])), 2) if up.any() else None,
+            "lifted_hand_contact_within_3cm_pct":
+                round(100 * float((d[up] < 0.03).mean()), 1) if up.any() else None}))
 
 
 if __name__ == "__main__":

@@ -101,6 +101,9 @@ def main(argv=None) -> int:
                         "(StartNoise.reference_lift; full body only)")
     p.add_argument("--keep-every", type=int, default=0,
                    help="also keep the weights every N updates in <run-dir>/kept/update_<N>/ (0: off)")
+    p.add_argument("--matmul-precision", default="highest",
+                   help="float32 matmul precision on a GPU: highest (true float32) or JAX's default (TF32 on "
+                        "recent NVIDIA cards; it left PPO a KL floor, docs/EXPERTS.md); no effect on the CPU")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
@@ -118,6 +121,11 @@ def main(argv=None) -> int:
         p.error(f"--clips {a.clips!r} selects full-body corpus clips; an HOI run trains on its whole --pack")
     if a.lr is not None and a.lr <= 0:
         p.error(f"--lr {a.lr}: the learning rate must be positive")
+    from hoijax.train.ppo import MATMUL_PRECISIONS, set_matmul_precision
+
+    if a.matmul_precision not in MATMUL_PRECISIONS:
+        p.error(f"--matmul-precision {a.matmul_precision!r}: expected one of {list(MATMUL_PRECISIONS)}")
+    set_matmul_precision(a.matmul_precision)  # before anything compiles
     from hoijax.compile_cache import enable_compilation_cache
 
     enable_compilation_cache()  # a resumed run loads its compiled step instead of compiling it again
@@ -149,7 +157,7 @@ def main(argv=None) -> int:
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
                           value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every,
-                          start_noise=start_noise())
+                          start_noise=start_noise(), matmul_precision=a.matmul_precision)
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":

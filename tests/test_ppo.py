@@ -371,3 +371,18 @@ def test_a_run_starts_from_a_shipped_checkpoint(tmp_path):
     other = PolicyConfig(obs_size=4, action_size=2, hidden=(16,), activation="tanh")
     with pytest.raises(ValueError, match="hidden \\[8\\]"):
         init_from(r, out, other, (8,))
+
+
+def test_set_matmul_precision_sets_jax_config_and_refuses_unknown_names():
+    from hoijax.train.ppo import set_matmul_precision
+
+    before = jax.config.jax_default_matmul_precision
+    try:
+        set_matmul_precision("highest")
+        assert jax.config.jax_default_matmul_precision == "highest"
+        set_matmul_precision("default")  # JAX's own choice (TF32 on recent NVIDIA GPUs)
+        assert jax.config.jax_default_matmul_precision is None
+        with pytest.raises(ValueError, match="'tf16'"):
+            set_matmul_precision("tf16")
+    finally:
+        jax.config.update("jax_default_matmul_precision", before)
