@@ -16,7 +16,7 @@
 #
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
-# RUNS (default "planner expert_full hoi_largetable") picks the trainers; BENCH=1 runs the benchmarks
+# RUNS (default "hoi_largetable expert_full"; the planner, issue 4, is done) picks the trainers; BENCH=1 runs the benchmarks
 # before training, BENCH=env the env benchmark (VARIANTS, BATCHES, ENV_SECS each) while the experts set up.
 # A run resumes from .devcarry/resume/<run>/ (a `weights.*` checkpoint brought back by an
 # earlier session) when the device holds none of its own. Runs live in /tmp/hoijax_runs on the device
@@ -106,7 +106,7 @@ seed() {  # RUN: start from .devcarry/resume/RUN when the device holds no checkp
   fi
 }
 
-RUNS=${RUNS:-planner expert_full hoi_largetable}
+RUNS=${RUNS:-hoi_largetable expert_full}
 
 hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that object (float16, with its value net)
   [ -e "data/checkpoints/expert_hoi_$1/manifest.json" ] && echo "--init-from data/checkpoints/expert_hoi_$1"
