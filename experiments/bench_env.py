@@ -94,6 +94,8 @@ def bench(variant: str, cfg, batch: int, steps: int, repeats: int, object_name: 
         "done_frac": float(jp.mean(state.done)), "card": _card(), "jax": jax.__version__,
         "backend": jax.default_backend(), "date": time.strftime("%Y-%m-%d"),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),  # e.g. --xla_gpu_triton_gemm_any=true changes the row
+        # float32 matmuls: None is JAX's default (TF32 on recent NVIDIA GPUs); the trainers use "highest"
+        "matmul_precision": jax.config.jax_default_matmul_precision,
     }
 
 
@@ -106,11 +108,19 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--object", default="largetable", help="object name or 'none'")
     p.add_argument("--out", default=None, help="append JSON lines here")
+    p.add_argument("--matmul-precision", default="default",
+                   help="float32 matmul precision: default (JAX's: TF32 on recent NVIDIA GPUs) or highest, "
+                        "as the expert trainers use (train.ppo.set_matmul_precision)")
     a = p.parse_args()
     if a.platform:
         os.environ["JAX_PLATFORMS"] = "cuda" if a.platform == "gpu" else a.platform
     if a.platform == "cpu":  # XLA:CPU's Eigen pool deadlocks on vmapped MJX steps (2 cores, jax 0.10.2)
         os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    from hoijax.train.ppo import MATMUL_PRECISIONS, set_matmul_precision  # imports jax: after the env above
+
+    if a.matmul_precision not in MATMUL_PRECISIONS:
+        p.error(f"--matmul-precision {a.matmul_precision!r}: expected one of {list(MATMUL_PRECISIONS)}")
+    set_matmul_precision(a.matmul_precision)
     variants = _variants()
     unknown = [v for v in a.variant if v not in variants]
     if unknown:

@@ -7,7 +7,7 @@
 # is too big now: the CPU expert's resume point (.devcarry/resume/expert_full_cpu) is 29 MiB.
 #
 #   bash experiments/gpu_session.sh bench [ENV_SECS PLAN_SECS]  # the benchmarks alone; ENV_SECS per variant
-#   [VARIANTS=... BATCHES=...] bash experiments/gpu_session.sh bench-env SECS  # the env benchmark alone
+#   [VARIANTS=... BATCHES=... PRECISIONS=...] bash experiments/gpu_session.sh bench-env SECS  # env benchmark alone
 #   [RUNS=...] bash experiments/gpu_session.sh start SECS  # install, launch trainers, pack at SECS
 #   [RUNS=...] bash experiments/gpu_session.sh all SECS    # start, then stop + pack everything at SECS
 #   bash experiments/gpu_session.sh wait SECS              # keep the machine busy SECS, progress, pack
@@ -146,8 +146,10 @@ bench_env() {  # SECS per variant, each in its own process (one slow compile los
   install
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   for v in ${VARIANTS:-capped rigid_hands_capped capped_60hz_arm05 capped_it2}; do
-    timeout "$1" python3 experiments/bench_env.py --platform gpu --batch ${BATCHES:-4096} --variant "$v" \
-      --out "$OUT/bench_env.jsonl" || echo "bench_env $v: not every row within $1 s"
+    for mp in ${PRECISIONS:-default}; do  # PRECISIONS="default highest": the trainers' true-float32 cost
+      timeout "$1" python3 experiments/bench_env.py --platform gpu --batch ${BATCHES:-4096} --variant "$v" \
+        --matmul-precision "$mp" --out "$OUT/bench_env.jsonl" || echo "bench_env $v ($mp): not every row within $1 s"
+    done
   done
 }
 
