@@ -116,11 +116,12 @@ def main() -> None:
         os.environ["JAX_PLATFORMS"] = "cuda" if a.platform == "gpu" else a.platform
     if a.platform == "cpu":  # XLA:CPU's Eigen pool deadlocks on vmapped MJX steps (2 cores, jax 0.10.2)
         os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
-    from hoijax.train.ppo import MATMUL_PRECISIONS, set_matmul_precision  # imports jax: after the env above
+    from hoijax.train.ppo import set_matmul_precision  # imports jax: after the env above
 
-    if a.matmul_precision not in MATMUL_PRECISIONS:
-        p.error(f"--matmul-precision {a.matmul_precision!r}: expected one of {list(MATMUL_PRECISIONS)}")
-    set_matmul_precision(a.matmul_precision)
+    try:
+        set_matmul_precision(a.matmul_precision)
+    except ValueError as e:
+        p.error(f"--matmul-precision: {e}")
     variants = _variants()
     unknown = [v for v in a.variant if v not in variants]
     if unknown:

@@ -121,11 +121,12 @@ def main(argv=None) -> int:
         p.error(f"--clips {a.clips!r} selects full-body corpus clips; an HOI run trains on its whole --pack")
     if a.lr is not None and a.lr <= 0:
         p.error(f"--lr {a.lr}: the learning rate must be positive")
-    from hoijax.train.ppo import MATMUL_PRECISIONS, set_matmul_precision
+    from hoijax.train.ppo import set_matmul_precision
 
-    if a.matmul_precision not in MATMUL_PRECISIONS:
-        p.error(f"--matmul-precision {a.matmul_precision!r}: expected one of {list(MATMUL_PRECISIONS)}")
-    set_matmul_precision(a.matmul_precision)  # before anything compiles
+    try:
+        set_matmul_precision(a.matmul_precision)  # before anything compiles
+    except ValueError as e:
+        p.error(f"--matmul-precision: {e}")
     from hoijax.compile_cache import enable_compilation_cache
 
     enable_compilation_cache()  # a resumed run loads its compiled step instead of compiling it again
