@@ -94,7 +94,7 @@ def bench(variant: str, cfg, batch: int, steps: int, repeats: int, object_name: 
         "done_frac": float(jp.mean(state.done)), "card": _card(), "jax": jax.__version__,
         "backend": jax.default_backend(), "date": time.strftime("%Y-%m-%d"),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),  # e.g. --xla_gpu_triton_gemm_any=true changes the row
-        # float32 matmuls: None is JAX's default (TF32 on recent NVIDIA GPUs); the trainers use "highest"
+        # float32 matmuls: None is JAX's default (TF32 on recent NVIDIA GPUs), "highest" true float32
         "matmul_precision": jax.config.jax_default_matmul_precision,
     }
 
@@ -109,8 +109,8 @@ def main() -> None:
     p.add_argument("--object", default="largetable", help="object name or 'none'")
     p.add_argument("--out", default=None, help="append JSON lines here")
     p.add_argument("--matmul-precision", default="default",
-                   help="float32 matmul precision: default (JAX's: TF32 on recent NVIDIA GPUs) or highest, "
-                        "as the expert trainers use (train.ppo.set_matmul_precision)")
+                   help="float32 matmul precision: default (JAX's: TF32 on recent NVIDIA GPUs) or highest "
+                        "(true float32; train_expert.py --matmul-precision, train.ppo.set_matmul_precision)")
     a = p.parse_args()
     if a.platform:
         os.environ["JAX_PLATFORMS"] = "cuda" if a.platform == "gpu" else a.platform

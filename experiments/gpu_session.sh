@@ -117,8 +117,8 @@ start() {
   for run in $RUNS; do seed "$run"; done
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5
-  # HOI: at --kl-threshold 0.016 the rate sat at its 1e-7 floor and the reward stayed flat (session 26, 27 updates);
-  # at 0.2 it moved between 7e-7 and 8e-6 and the reward rose 0.17 -> 0.21 in 80 updates (docs/EXPERTS.md)
+  # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
+  # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
     --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 1e-6 --kl-threshold 0.2 --action residual --failure-sampling 0.5 \
     $(hoi_init largetable)
@@ -146,7 +146,7 @@ bench_env() {  # SECS per variant, each in its own process (one slow compile los
   install
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   for v in ${VARIANTS:-capped rigid_hands_capped capped_60hz_arm05 capped_it2}; do
-    for mp in ${PRECISIONS:-default}; do  # PRECISIONS="default highest": the trainers' true-float32 cost
+    for mp in ${PRECISIONS:-default}; do  # PRECISIONS="default highest": what true float32 costs
       timeout "$1" python3 experiments/bench_env.py --platform gpu --batch ${BATCHES:-4096} --variant "$v" \
         --matmul-precision "$mp" --out "$OUT/bench_env.jsonl" || echo "bench_env $v ($mp): not every row within $1 s"
     done

@@ -101,9 +101,9 @@ def main(argv=None) -> int:
                         "(StartNoise.reference_lift; full body only)")
     p.add_argument("--keep-every", type=int, default=0,
                    help="also keep the weights every N updates in <run-dir>/kept/update_<N>/ (0: off)")
-    p.add_argument("--matmul-precision", default="highest",
-                   help="float32 matmul precision on a GPU: highest (true float32) or JAX's default (TF32 on "
-                        "recent NVIDIA cards; it left PPO a KL floor, docs/EXPERTS.md); no effect on the CPU")
+    p.add_argument("--matmul-precision", default="default",
+                   help="float32 matmul precision on a GPU: JAX's default (TF32 on recent NVIDIA cards) or "
+                        "highest (true float32; its cost is unmeasured); no effect on the CPU")
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")

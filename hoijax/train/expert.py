@@ -95,8 +95,8 @@ class ExpertRunConfig:
     keep_every: int = 0
     start_noise: StartNoise = StartNoise()  # noise on training starts (ImitationConfig / HOIConfig.start_noise)
     # float32 matmul precision of the run (train.ppo.set_matmul_precision, applied by the CLI before anything
-    # compiles; no effect on the CPU): "highest", because TF32 on a GPU left PPO a KL floor (session 26)
-    matmul_precision: str = "highest"
+    # compiles; no effect on the CPU): "default" is JAX's (TF32 on recent NVIDIA GPUs), "highest" true float32
+    matmul_precision: str = "default"
 
 
 def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0,

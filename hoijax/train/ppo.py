@@ -128,11 +128,9 @@ MATMUL_PRECISIONS = ("default", "tensorfloat32", "float32", "highest")
 def set_matmul_precision(name: str) -> None:
     """Set JAX's default float32 matmul precision for the whole process ("default" leaves JAX's own).
 
-    JAX computes float32 dots in TF32 on recent NVIDIA GPUs by default. On an H100 the HOI expert's PPO
-    KL then stayed near 0.02 whatever the rate (1e-7 to 8e-7), with a quarter of the samples clipped,
-    where the same update on the CPU (exact float32) gives 0.0008 at 1e-7 (docs/EXPERTS.md, session 26).
-    TF32 is the likely cause (the rollout's and the update's log-probs then disagree), so the trainers ask
-    for "highest" (true float32); that this removes the floor is for the next GPU run to show.
+    JAX computes float32 dots in TF32 on recent NVIDIA GPUs unless told otherwise; MuJoCo C, where the
+    experts are evaluated, computes in float64. "highest" asks for true float32 on the GPU too. What it
+    costs and whether it changes training are unmeasured (experiments/bench_env.py --matmul-precision).
     """
     if name not in MATMUL_PRECISIONS:
         raise ValueError(f"matmul precision {name!r}; expected one of {list(MATMUL_PRECISIONS)}")
