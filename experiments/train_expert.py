@@ -158,7 +158,7 @@ def main(argv=None) -> int:
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
                           value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every,
-                          start_noise=start_noise(), matmul_precision=a.matmul_precision)
+                          start_noise=start_noise())
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":

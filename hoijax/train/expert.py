@@ -94,9 +94,6 @@ class ExpertRunConfig:
     # best one is picked afterwards (`train_expert.py export --run-dir <run_dir>/kept/update_<n>`); 0: off
     keep_every: int = 0
     start_noise: StartNoise = StartNoise()  # noise on training starts (ImitationConfig / HOIConfig.start_noise)
-    # float32 matmul precision of the run (train.ppo.set_matmul_precision, applied by the CLI before anything
-    # compiles; no effect on the CPU): "default" is JAX's (TF32 on recent NVIDIA GPUs), "highest" true float32
-    matmul_precision: str = "default"
 
 
 def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0,
@@ -319,6 +316,8 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
         f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
+            # what the process runs at (train.ppo.set_matmul_precision; None: JAX's default, TF32 on recent GPUs)
+            "matmul_precision": jax.config.jax_default_matmul_precision,
             "policy": dataclasses.asdict(pcfg), "clips": list(clip_names)}
     saved = checkpoint.meta_of(run_dir, "weights") or checkpoint.meta_of(run_dir, "ppo") or {}
     if fresh and init is not None:  # what the run stands on, for the export's totals (experts.shipped)
