@@ -14,6 +14,8 @@
 #   bash experiments/gpu_session.sh stop SECS RUN...       # after SECS touch RUN/STOP, wait for exit, pack
 #   bash experiments/gpu_session.sh halt RUN...            # stop RUN (it saves) without packing
 #
+# FULL_ARGS adds (or, given later, overrides) train_expert.py options of a new full-body run, e.g. session 27's
+# "--init-from data/checkpoints/expert_full_body_cpu --hidden 512,512,256 --value-hidden 512,256 --clips ...".
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
 # RUNS (default "hoi_largetable expert_full"; the planner, issue 4, is done) picks the trainers; BENCH=1 runs the benchmarks
@@ -116,7 +118,7 @@ start() {
   [ "${BENCH:-0}" = 1 ] && bench 200 75 || install
   for run in $RUNS; do seed "$run"; done
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5
+    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5 ${FULL_ARGS:-}
   # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
   # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
