@@ -38,7 +38,10 @@ elapsed() { echo $(( $(date +%s) - T0 )); }
 
 progress() {
   nvidia-smi --query-gpu=name,utilization.gpu,memory.used --format=csv,noheader 2>/dev/null
-  for f in "$R"/*.log; do [ -e "$f" ] && { echo "== $f"; grep -v '^\s*$' "$f" | tail -n 2 | cut -c1-400; }; done
+  # a trainer that exited early says so here (session 27: one ended silently after its setup, unseen for 18 min)
+  for f in "$R"/*.log; do [ -e "$f" ] || continue; local n; n=$(basename "$f" .log)
+    pgrep -f -- "--run-dir $R/$n " >/dev/null && echo "== $f (running)" || echo "== $f (NOT RUNNING)"
+    grep -v '^\s*$' "$f" | tail -n 2 | cut -c1-400; done
 }
 
 sleep_until() {  # seconds since the call began

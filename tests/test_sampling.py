@@ -72,6 +72,11 @@ def test_the_trainer_draws_failing_clips_more_and_resumes_their_rates(tmp_path):
     train_expert(tmp_path, env, ["a", "b"], cfg, "toy", updates=4, minutes=None, log=lambda m: None)
     log = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert [r["update"] for r in log] == [1, 2, 3, 4] and log[3]["clip_weight_max"] == pytest.approx(0.9)
+    # a run resumed at its ceiling trains nothing and says why (it used to exit silently)
+    said = []
+    train_expert(tmp_path, env, ["a", "b"], cfg, "toy", updates=4, minutes=None, log=said.append)
+    assert len((tmp_path / "log.jsonl").read_text().splitlines()) == 4
+    assert any("at or past the ceiling updates=4" in m for m in said)
 
 
 def test_the_trainer_keeps_numbered_weights_that_export_like_a_run(tmp_path):
