@@ -11,36 +11,11 @@ JSON line per (variant, batch) and appends it to --out.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
 import subprocess
 import time
-
-
-def _variants():
-    from hoijax.assets.humanoid import HumanoidConfig
-    from hoijax.assets.scene import SceneConfig
-
-    base = dataclasses.replace(SceneConfig(), max_geom_pairs=-1, max_contact_points=-1)
-    cap = dict(max_geom_pairs=16, max_contact_points=64)  # SceneConfig's defaults
-    return {
-        "base": base,  # 120 Hz, Newton 4/8, dense, all contact candidates
-        "capped": dataclasses.replace(base, **cap),
-        "capped_it2": dataclasses.replace(base, iterations=2, ls_iterations=4, **cap),
-        "capped_60hz": dataclasses.replace(base, sim_dt=1 / 60, **cap),
-        "capped_60hz_it2": dataclasses.replace(base, sim_dt=1 / 60, iterations=2, ls_iterations=4, **cap),
-        # 60 Hz needs armature >= 0.05 on body hinges to stay stable (experiments/stability.py)
-        "capped_60hz_arm05": dataclasses.replace(
-            base, sim_dt=1 / 60, humanoid=HumanoidConfig(armature_body=0.05), **cap),
-        "capped_cg": dataclasses.replace(base, solver="cg", **cap),
-        "capped_sparse": dataclasses.replace(base, jacobian="sparse", **cap),
-        "capped_c32": dataclasses.replace(base, max_geom_pairs=16, max_contact_points=32),
-        "rigid_hands_capped": dataclasses.replace(base, humanoid=HumanoidConfig(hands="rigid"), **cap),
-        "rigid_hands_capped_60hz_it2": dataclasses.replace(
-            base, sim_dt=1 / 60, iterations=2, ls_iterations=4, humanoid=HumanoidConfig(hands="rigid"), **cap),
-    }
 
 
 def _card() -> str:
@@ -122,7 +97,9 @@ def main() -> None:
         set_matmul_precision(a.matmul_precision)
     except ValueError as e:
         p.error(f"--matmul-precision: {e}")
-    variants = _variants()
+    from hoijax.assets.scene import scene_variants
+
+    variants = scene_variants()
     unknown = [v for v in a.variant if v not in variants]
     if unknown:
         raise SystemExit(f"unknown variant(s) {unknown}; known: {sorted(variants)}")

@@ -150,7 +150,7 @@ install() {
 bench_env() {  # SECS per variant, each in its own process (one slow compile loses only its row); BATCHES
   install
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-  for v in ${VARIANTS:-capped rigid_hands_capped capped_60hz_arm05 capped_it2}; do
+  for v in ${VARIANTS:-capped rigid_hands_capped capped_60hz_arm10 rigid_hands_capped_60hz_arm10}; do
     for mp in ${PRECISIONS:-default}; do  # PRECISIONS="default highest": what true float32 costs
       timeout "$1" python3 experiments/bench_env.py --platform gpu --batch ${BATCHES:-4096} --variant "$v" \
         --matmul-precision "$mp" --out "$OUT/bench_env.jsonl" || echo "bench_env $v ($mp): not every row within $1 s"

@@ -38,6 +38,35 @@ class SceneConfig:
         return n
 
 
+def scene_variants() -> dict[str, SceneConfig]:
+    """The physics levers that experiments/bench_env.py and experiments/stability.py measure, by name
+    (docs/BENCHMARKS.md): contact caps, solver iterations, physics rate, armature, rigid hands."""
+    base = dataclasses.replace(SceneConfig(), max_geom_pairs=-1, max_contact_points=-1)
+    cap = dict(max_geom_pairs=16, max_contact_points=64)  # SceneConfig's defaults
+    it2 = dict(iterations=2, ls_iterations=4)
+    rigid, arm05, arm10 = (hum.HumanoidConfig(hands="rigid"), hum.HumanoidConfig(armature_body=0.05),
+                           hum.HumanoidConfig(armature_body=0.1))
+    return {
+        "base": base,  # 120 Hz, Newton 4/8, dense, all contact candidates
+        "capped": dataclasses.replace(base, **cap),
+        "capped_it2": dataclasses.replace(base, **it2, **cap),
+        "capped_60hz": dataclasses.replace(base, sim_dt=1 / 60, **cap),
+        "capped_60hz_it2": dataclasses.replace(base, sim_dt=1 / 60, **it2, **cap),
+        # 60 Hz holds a PD statue with armature 0.05 on the body hinges, but random PD targets still diverge;
+        # 0.1 (with 4 solver iterations) passes both (experiments/stability.py, docs/BENCHMARKS.md)
+        "capped_60hz_arm05": dataclasses.replace(base, sim_dt=1 / 60, humanoid=arm05, **cap),
+        "capped_60hz_arm10": dataclasses.replace(base, sim_dt=1 / 60, humanoid=arm10, **cap),
+        "capped_cg": dataclasses.replace(base, solver="cg", **cap),
+        "capped_sparse": dataclasses.replace(base, jacobian="sparse", **cap),
+        "capped_c32": dataclasses.replace(base, max_geom_pairs=16, max_contact_points=32),
+        "rigid_hands_capped": dataclasses.replace(base, humanoid=rigid, **cap),
+        "rigid_hands_capped_60hz_it2": dataclasses.replace(base, sim_dt=1 / 60, humanoid=rigid, **it2, **cap),
+        "rigid_hands_capped_it2": dataclasses.replace(base, humanoid=rigid, **it2, **cap),
+        "rigid_hands_capped_60hz_arm10": dataclasses.replace(
+            base, sim_dt=1 / 60, humanoid=dataclasses.replace(rigid, armature_body=0.1), **cap),
+    }
+
+
 def _options(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     o = spec.option
     o.timestep = cfg.sim_dt
