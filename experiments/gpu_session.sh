@@ -14,8 +14,8 @@
 #   bash experiments/gpu_session.sh stop SECS RUN...       # after SECS touch RUN/STOP, wait for exit, pack
 #   bash experiments/gpu_session.sh halt RUN...            # stop RUN (it saves) without packing
 #
-# FULL_ARGS adds (or, given later, overrides) train_expert.py options of a new full-body run, e.g. session 27's
-# "--init-from data/checkpoints/expert_full_body_cpu --hidden 512,512,256 --value-hidden 512,256 --clips ...".
+# FULL_ARGS adds (or, given later, overrides) train_expert.py options of the full-body run; FULL_CLIPS picks its
+# corpus clips (name parts).
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
 # RUNS (default "hoi_largetable expert_full"; the planner, issue 4, is done) picks the trainers; BENCH=1 runs the benchmarks
@@ -113,6 +113,12 @@ seed() {  # RUN: start from .devcarry/resume/RUN when the device holds no checkp
 
 RUNS=${RUNS:-hoi_largetable expert_full}
 
+FULL_CLIPS=${FULL_CLIPS:-deepmimic_run,deepmimic_jump,kick,dance,jump,dataset-1_run,largetable}
+
+full_init() {  # a new full-body run goes on from the shipped CPU expert (policy, value net, normaliser, hazards)
+  [ -e data/checkpoints/expert_full_body_cpu/manifest.json ] && echo "--init-from data/checkpoints/expert_full_body_cpu"
+}
+
 hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that object (float16, with its value net)
   [ -e "data/checkpoints/expert_hoi_$1/manifest.json" ] && echo "--init-from data/checkpoints/expert_hoi_$1"
 }
@@ -120,8 +126,12 @@ hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that ob
 start() {
   [ "${BENCH:-0}" = 1 ] && bench 200 75 || install
   for run in $RUNS; do seed "$run"; done
+  # full body: goes on from the CPU expert (its widths) on the paper's styles plus OMOMO largetable body motion, at
+  # the CPU run's rate and a KL threshold between the CPU's per-update 0.009 and the HOI run's 0.2 (session 27:
+  # 81 updates on an H200, 53k env steps/s, docs/EXPERTS.md); a carried .devcarry/resume/expert_full resumes it
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
-    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 2e-5 --kl-threshold 0.016 --action residual --failure-sampling 0.5 ${FULL_ARGS:-}
+    --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 3e-6 --kl-threshold 0.03 --action residual --failure-sampling 0.5 \
+    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" $(full_init) ${FULL_ARGS:-}
   # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
   # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
