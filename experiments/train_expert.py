@@ -109,6 +109,8 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
+    p.add_argument("--balance-clips", action="store_true",
+                   help="each --clips name part gets an equal share of the clip draws (before failure sampling)")
     p.add_argument("--clips", default=None,
                    help="comma-separated name parts: train on the matching corpus clips only (full body)")
     p.add_argument("--coordinator", default=None, help="host:port of process 0 (multi-process / multi-host runs)")
@@ -119,6 +121,8 @@ def main(argv=None) -> int:
         p.error("--expert full_body needs --corpus")
     if a.expert == "hoi" and a.pack is None:
         p.error("--expert hoi needs --pack (write one with `pack-hoi`)")
+    if a.balance_clips and not a.clips:
+        p.error("--balance-clips shares the draws among the --clips name parts: give --clips")
     if a.expert == "hoi" and a.clips:
         p.error(f"--clips {a.clips!r} selects full-body corpus clips; an HOI run trains on its whole --pack")
     if a.lr is not None and a.lr <= 0:
@@ -165,7 +169,7 @@ def main(argv=None) -> int:
     log = lambda m: print(m, flush=True)
     if a.expert == "full_body":
         train_full_body(a.run_dir, a.corpus, cfg, updates=a.updates, minutes=a.minutes, log=log, include=include,
-                        init=a.init_from)
+                        init=a.init_from, balance=a.balance_clips)
     else:
         train_hoi(a.run_dir, a.pack, a.object, cfg, updates=a.updates, minutes=a.minutes, log=log,
                   init=a.init_from)

@@ -95,3 +95,16 @@ def test_the_trainer_keeps_numbered_weights_that_export_like_a_run(tmp_path):
     assert json.loads((k2 / SAMPLING_FILE).read_text())["b"]["hazard"] == 1.0
     export_expert(k2, tmp_path / "ship", "test card")
     assert json.loads((tmp_path / "ship" / "manifest.json").read_text())["ppo_updates"] == 2
+
+
+def test_group_weights_share_the_draws_equally_among_name_parts():
+    from hoijax.train.expert import group_weights
+
+    names = ["deepmimic_run", "deepmimic_run_mirror", "cmu_jump_a", "sub2_largetable_000", "sub2_largetable_001",
+             "sub2_largetable_002"]
+    w = group_weights(names, ("deepmimic_run", "jump", "largetable", "kick"))  # "kick" matches nothing
+    np.testing.assert_allclose(w, [1 / 6, 1 / 6, 1 / 3, 1 / 9, 1 / 9, 1 / 9])
+    # a clip counts for the first part it contains: "deepmimic_jump" is in "jump", not a new group
+    np.testing.assert_allclose(group_weights(["deepmimic_jump", "cmu_jump"], ("jump", "deepmimic")), [0.5, 0.5])
+    with pytest.raises(ValueError, match="'walk' contains none of"):
+        group_weights(["walk"], ("run",))

@@ -181,10 +181,11 @@ def save_run(run_dir: Path, s: PPOState, meta: dict) -> None:
 
 def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRunConfig(),
                     updates: int | None = None, minutes: float | None = None, seed: int = 0, log=print, mesh=None,
-                    include: tuple[str, ...] | None = None, init: Path | None = None):
+                    include: tuple[str, ...] | None = None, init: Path | None = None, balance: bool = False):
     """PPO on the full-body imitation env until `updates` in all (None: no ceiling), `minutes` or a STOP file;
     resumes from run_dir.
-    `include`: keep only the clips whose name contains one of these strings (e.g. a CPU run on a few clips).
+    `include`: keep only the clips whose name contains one of these strings (e.g. a CPU run on a few clips);
+    with `balance`, each of those strings gets an equal share of the draws (`group_weights`).
     With more than one device (local or across jax.distributed processes) the env batch is split over
     all of them (`ppo.env_mesh`); only process 0 writes checkpoints and logs."""
     from hoijax.body.skeleton import fitted_skeleton
@@ -195,10 +196,24 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
         clips = [c for c in clips if any(w in c.name for w in include)]
         if not clips:
             raise ValueError(f"no training clip of {corpus} matches {list(include)}")
-    env = make_env(build_library(clips, fitted_skeleton().offsets), cfg.hands, cfg.action, cfg.first_frame_prob,
-                   cfg.start_noise)
+    if balance and not include:
+        raise ValueError("balance needs include: the name parts whose clips share the draws equally")
+    weights = group_weights([c.name for c in clips], include) if balance else None
+    env = make_env(build_library(clips, fitted_skeleton().offsets, weights), cfg.hands, cfg.action,
+                   cfg.first_frame_prob, cfg.start_noise)
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
                         t_build, init)
+
+
+def group_weights(clip_names: list[str], parts: tuple[str, ...]) -> np.ndarray:
+    """Clip draw weights that give each name part an equal share, split evenly over its clips (a clip counts
+    for the first part it contains). Two DeepMimic run clips among 88 then keep 1/7 of the draws, not 2/88."""
+    group = [next((i for i, w in enumerate(parts) if w in n), None) for n in clip_names]
+    if None in group:
+        raise ValueError(f"clip {clip_names[group.index(None)]!r} contains none of {list(parts)}")
+    count = np.bincount(group, minlength=len(parts))
+    used = int((count > 0).sum())
+    return np.array([1.0 / (used * count[g]) for g in group])
 
 
 HOI_RUN = ExpertRunConfig(hands="articulated")
