@@ -89,8 +89,7 @@ def main() -> None:
     for v in a.variant:
         row = {"variant": v, **run(variants[v], seconds=a.seconds)}
         if clips:
-            hands = variants[v].humanoid.hands
-            row |= pd_tracking_of(variants[v], clips) | {"pd_hands": hands}
+            row |= pd_tracking_of(variants[v], clips)
         print(json.dumps(row), flush=True)
 
 

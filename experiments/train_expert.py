@@ -72,8 +72,8 @@ def main(argv=None) -> int:
     p.add_argument("--horizon", type=int, default=32)
     p.add_argument("--minibatches", type=int, default=4)
     p.add_argument("--updates", type=int, default=None,
-                   help="a ceiling on the run's total PPO updates, counted from its start (default: none; "
-                        "--minutes or a STOP file in the run dir ends a segment)")
+                   help="a ceiling on the run's update count (a run from --init-from starts at that "
+                        "checkpoint's; default: none, --minutes or a STOP file in the run dir ends a segment)")
     p.add_argument("--minutes", type=float, default=None)
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default PPOConfig's, 2e-5)")
     p.add_argument("--hands", choices=["rigid", "articulated"], default=None,
