@@ -115,8 +115,11 @@ RUNS=${RUNS:-hoi_largetable expert_full}
 
 FULL_CLIPS=${FULL_CLIPS:-deepmimic_run,deepmimic_jump,kick,dance,jump,dataset-1_run,largetable}
 
-full_init() {  # a new full-body run goes on from the shipped CPU expert (policy, value net, normaliser, hazards)
-  [ -e data/checkpoints/expert_full_body_cpu/manifest.json ] && echo "--init-from data/checkpoints/expert_full_body_cpu"
+full_init() {  # a new full-body run goes on from the shipped MJX-trained expert (policy, value net, normaliser,
+  # hazards), else from the CPU one (MuJoCo C-trained; session 28: it completes 8 / 20 run + jump starts in MJX)
+  for d in expert_full_body expert_full_body_cpu; do
+    [ -e "data/checkpoints/$d/manifest.json" ] && { echo "--init-from data/checkpoints/$d"; return 0; }
+  done
 }
 
 hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that object (float16, with its value net)
