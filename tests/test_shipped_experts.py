@@ -63,3 +63,22 @@ def test_shipped_expert_loads_and_acts(path):
     assert manifest["trained"] and manifest["ppo_updates"] > 0, "an untrained checkpoint must not be shipped"
     a, _ = apply_policy(policy, norm, jp.zeros(pcfg.obs_size), True, jax.random.PRNGKey(0), pcfg)
     assert a.shape == (pcfg.action_size,) and bool(jp.all(jp.isfinite(a)))
+
+
+FULL_BODY = [p for p in SHIPPED if p.name.startswith("expert_full_body")]
+
+
+@pytest.mark.parametrize("path", FULL_BODY, ids=[p.name for p in FULL_BODY])
+def test_shipped_full_body_expert_completes_the_deepmimic_jump(path, data_root, capsys):
+    """What the manifests report (docs/EXPERTS.md): in MuJoCo C each shipped full-body expert plays the
+    DeepMimic jump from frame 0 to its end, where PD tracking of the same clip falls early."""
+    from hoijax.cli import main
+
+    def run(*args):
+        assert main(["eval-expert", *args, "--hands", "rigid", "--clips", "deepmimic_jump", "--json"]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    got = run("--expert", "full_body", "--checkpoint", str(path))  # the clip: 52 frames, 1.73 s
+    assert got["success_rate"] == 1.0 and got["mean_duration_s"] > 1.7 and got["mpjpe_mm"] < 80.0
+    pd = run("--expert", "pd")
+    assert pd["success_rate"] == 0.0 and pd["mean_duration_s"] < 0.6 * got["mean_duration_s"]
