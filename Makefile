@@ -7,7 +7,7 @@ OBJ ?= largetable
 export HOIJAX_DATA ?= $(if $(wildcard data/external),$(CURDIR)/data/external,$(if $(wildcard ../shared/data),$(abspath ../shared/data),$(CURDIR)/data/external))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test lint bench gpu-wheels gpu-carry describe fit-skeleton render data plan planner-pack expert-cpu
+.PHONY: setup test lint bench gpu-wheels gpu-warp gpu-carry describe fit-skeleton render data plan planner-pack expert-cpu
 # XLA:CPU's multi-threaded Eigen pool deadlocks on vmapped MJX steps on 2-core machines (jax 0.10.2)
 export XLA_FLAGS ?= --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1
 CLIP ?= deepmimic_jump
@@ -20,7 +20,7 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 	@# headless rendering (MuJoCo via EGL) needs libEGL/libGL; install them if missing and we are root
 	@if ! ldconfig -p | grep -q libEGL.so.1 && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	  apt-get update -qq && apt-get install -y -qq libegl1 libgl1; fi
-	$(BIN)/pip install -q -e ".[dev,test]"
+	$(BIN)/pip install -q -e ".[dev,test,warp]"
 	@touch $@
 
 setup: $(VENV)/.installed
@@ -86,7 +86,7 @@ fit-skeleton: setup
 	$(BIN)/python experiments/fit_skeleton.py
 
 # Python 3.12 manylinux wheels that a bare CUDA image with JAX and Flax lacks, for offline installs.
-# (MJX's Warp backend is left out: the warp-lang wheel is 149 MB, over the device tool's 64 MiB carry.)
+# (MuJoCo Warp is not among them: its 149 MB wheel is over the device tool's 64 MiB carry; `make gpu-warp`.)
 GPU_WHEELS := mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 \
 	trimesh==5.2.5 mcap==1.6.0 mannequin-x==0.3.0 nanomanifold==0.8.0 glfw==2.11.1 pyopengl==4.0.0 \
 	ml-collections==1.1.0 jaxopt==0.8.5 tensorboardx==2.6.5
@@ -97,6 +97,23 @@ gpu-wheels:
 	  --platform manylinux_2_34_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
 	  -d .whl $(GPU_WHEELS)
 	$(PY) experiments/slim_wheels.py .whl
+
+# MuJoCo Warp for the GPU (EnvConfig.impl = "warp"): warp-lang without its CPU compiler, examples and tests,
+# xz-packed (83 MB) and split in three pieces of 35 MB: a call carries at most 64 MiB, the tracked tree (31 MB) included.
+# Calls 1 and 2 carry .devcarry/warp_part1 and 2 (`gpu_session.sh warp-part`), call 3 on the same warm machine
+# warp_part3 with the wheels and data (docs/BENCHMARKS.md).
+WARP_VERSION = 1.18.0
+gpu-warp:
+	rm -rf .devcarry/warp_build .devcarry/warp_part*
+	mkdir -p .devcarry/warp_build
+	$(PY) -m pip download --no-deps --only-binary=:all: --python-version 3.12 --platform manylinux_2_28_x86_64 \
+	  -d .devcarry/warp_build warp-lang==$(WARP_VERSION)
+	cd .devcarry/warp_build && unzip -q warp_lang-*.whl && rm -rf warp/examples warp/tests warp/bin/warp-clang.so \
+	  && tar cf - warp warp_lang-*.dist-info | xz -T0 -6 > warp_slim.tar.xz && split -b 35000000 warp_slim.tar.xz part. \
+	  && sha256sum warp_slim.tar.xz > warp_slim.sha256
+	i=1; for f in .devcarry/warp_build/part.a*; do mkdir -p .devcarry/warp_part$$i; mv $$f .devcarry/warp_part$$i/; \
+	  cp .devcarry/warp_build/warp_slim.sha256 .devcarry/warp_part$$i/; i=$$((i + 1)); done
+	rm -rf .devcarry/warp_build
 
 # Everything a GPU call carries (all git-ignored; a fresh clone rebuilds it, ~4 min on 2 cores): wheels, the
 # planner's corpus pack and prior, the HOI experts' clip packs, two object folders and their convex hulls.

@@ -2,6 +2,7 @@
 
     python experiments/bench_env.py --platform cpu --batch 1 4
     python experiments/bench_env.py --platform gpu --batch 1024 4096 8192 --variant base capped 60hz
+    python experiments/bench_env.py --platform gpu --batch 8192 --variant capped_sparse --impl warp jax
 
 Each variant is a named SceneConfig change (VARIANTS below). A jitted lax.scan of `--steps` control
 steps is compiled and run twice (warm-up, retrace check) before timing `--repeats` runs. Prints one
@@ -11,6 +12,7 @@ JSON line per (variant, batch) and appends it to --out.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -26,13 +28,14 @@ def _card() -> str:
         return f"cpu ({os.cpu_count()} cores)"
 
 
-def bench(variant: str, cfg, batch: int, steps: int, repeats: int, object_name: str | None) -> dict:
+def bench(variant: str, cfg, batch: int, steps: int, repeats: int, object_name: str | None,
+          impl: str = "jax") -> dict:
     import jax
     import jax.numpy as jp
 
     from hoijax.envs.core import EnvConfig, HumanoidEnv
 
-    env = HumanoidEnv(EnvConfig(object_name=object_name, scene=cfg))
+    env = HumanoidEnv(EnvConfig(object_name=object_name, scene=cfg, impl=impl, nworld=batch))
     reset = jax.jit(jax.vmap(env.reset))
 
     @jax.jit
@@ -64,14 +67,25 @@ def bench(variant: str, cfg, batch: int, steps: int, repeats: int, object_name: 
         "iterations": cfg.iterations, "ls_iterations": cfg.ls_iterations, "jacobian": cfg.jacobian,
         "max_geom_pairs": cfg.max_geom_pairs, "max_contact_points": cfg.max_contact_points,
         "hands": cfg.humanoid.hands, "nv": int(d.nv), "nu": int(d.nu),
-        "ncon_rows": int(state.data._impl.contact.dist.shape[-1]),
-        "nefc": int(state.data._impl.efc_J.shape[-2]),
+        **_rows(state.data, impl), "impl": impl,
         "done_frac": float(jp.mean(state.done)), "card": _card(), "jax": jax.__version__,
         "backend": jax.default_backend(), "date": time.strftime("%Y-%m-%d"),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),  # e.g. --xla_gpu_triton_gemm_any=true changes the row
         # float32 matmuls: None is JAX's default (TF32 on recent NVIDIA GPUs), "highest" true float32
         "matmul_precision": jax.config.jax_default_matmul_precision,
     }
+
+
+def _rows(d, impl: str) -> dict:
+    """Contact and constraint rows: MJX's JAX impl pads both to fixed sizes; Warp fills only what it finds
+    (shared contact list; per-env rows, reported as the batch mean and max)."""
+    import numpy as np
+
+    if impl == "jax":
+        return {"ncon_rows": int(d._impl.contact.dist.shape[-1]), "nefc": int(d._impl.efc_J.shape[-2])}
+    nefc = np.asarray(d._impl.nefc)
+    return {"ncon_rows": int(np.asarray(d._impl.nacon).max()), "nefc": round(float(nefc.mean()), 1),
+            "nefc_max": int(nefc.max()), "njmax": int(d._impl.efc__force.shape[-1])}
 
 
 def main() -> None:
@@ -83,6 +97,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--object", default="largetable", help="object name or 'none'")
     p.add_argument("--out", default=None, help="append JSON lines here")
+    p.add_argument("--impl", nargs="+", default=["jax"], choices=["jax", "warp"],
+                   help="MJX implementation(s); warp needs warp-lang and a variant with a sparse Jacobian")
     p.add_argument("--matmul-precision", default="default",
                    help="float32 matmul precision: default (JAX's: TF32 on recent NVIDIA GPUs) or highest "
                         "(true float32; train_expert.py --matmul-precision, train.ppo.set_matmul_precision)")
@@ -105,13 +121,12 @@ def main() -> None:
         raise SystemExit(f"unknown variant(s) {unknown}; known: {sorted(variants)}")
     steps = a.steps or (8 if a.platform == "cpu" else 32)
     obj = None if a.object == "none" else a.object
-    for v in a.variant:
-        for b in a.batch:
-            row = bench(v, variants[v], b, steps, a.repeats, obj)
-            print(json.dumps(row), flush=True)
-            if a.out:
-                with open(a.out, "a") as f:
-                    f.write(json.dumps(row) + "\n")
+    for impl, v, b in itertools.product(a.impl, a.variant, a.batch):
+        row = bench(v, variants[v], b, steps, a.repeats, obj, impl)
+        print(json.dumps(row), flush=True)
+        if a.out:
+            with open(a.out, "a") as f:
+                f.write(json.dumps(row) + "\n")
 
 
 if __name__ == "__main__":

@@ -81,8 +81,9 @@ def main(argv=None) -> int:
     p.add_argument("--ckpt-every", type=int, default=20)
     p.add_argument("--action", choices=["absolute", "residual"], default="absolute",
                    help="PD targets: offset + scale * a (PHC/InterMimic) or the led reference + a")
-    p.add_argument("--physics", choices=["mjx", "host"], default="mjx",
-                   help="host: MuJoCo C on the CPU behind a callback (training without an accelerator)")
+    p.add_argument("--physics", choices=["mjx", "warp", "host"], default="mjx",
+                   help="mjx: MJX's JAX physics; warp: MJX's MuJoCo Warp physics (warp-lang; the fastest on a "
+                        "GPU, docs/BENCHMARKS.md); host: MuJoCo C on the CPU behind a callback (no accelerator)")
     p.add_argument("--threads", type=int, default=None, help="host physics worker threads (default: all cores)")
     p.add_argument("--reset-pool", type=int, default=0, help="start states drawn once per rollout (0: every step)")
     p.add_argument("--kl-threshold", type=float, default=None,

@@ -265,15 +265,17 @@ def _eval_expert(args) -> int:
         from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act, mjx_policy_act, policy_controller
         from hoijax.train.expert import make_env, make_hoi_env
 
-        lib = build_library(clips if args.backend == "mjx" else clips[:1], offsets)
+        batched = args.backend in ("mjx", "warp")  # every run at once, vmapped
+        lib = build_library(clips if batched else clips[:1], offsets)
+        impl = ("warp", len(clips)) if args.backend == "warp" else ("jax", 1)
         if args.expert == "hoi" or (args.expert == "pd" and obj is not None):
-            env = make_hoi_env(lib, obj, action)
+            env = make_hoi_env(lib, obj, action, 0.0, None, *impl)
             rule, pts = HOI_RULE, np.asarray(env.object_points)
             info["hands"] = "articulated"  # the HOI scene's
         else:
-            env = make_env(lib, args.hands, action)
+            env = make_env(lib, args.hands, action, 0.0, None, *impl)
             rule, pts = PHC_RULE, None
-        if args.backend == "mjx":
+        if batched:
             act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)
             results = evaluate_mjx(env, act, rule, pts)
         else:
@@ -358,8 +360,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="expert folder (default: data/checkpoints/expert_full_body[_cpu] or "
                          "expert_hoi_<object>[_cpu])")
     ev.add_argument("--object", default=None, help="the HOI expert's object (default: the clips')")
-    ev.add_argument("--backend", default="c", choices=["c", "mjx"],
-                    help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU)")
+    ev.add_argument("--backend", default="c", choices=["c", "mjx", "warp"],
+                    help="c: MuJoCo C, clip by clip (CPU); mjx: all clips at once in MJX (GPU); warp: the same in "
+                         "MJX's MuJoCo Warp physics (warp-lang; sparse Jacobian)")
     ev.add_argument("--starts", type=int, default=1,
                     help="play each clip from this many evenly spaced frames (1: frame 0 only, PHC's protocol)")
     ev.add_argument("--reference-lift", type=float, default=0.0, metavar="M",

@@ -20,6 +20,7 @@ def test_every_variant_is_a_valid_scene_config():
         assert cfg.n_substeps in (2, 4), name
         assert ("rigid" in name) == (cfg.humanoid.hands == "rigid"), name
         assert ("60hz" in name) == (cfg.n_substeps == 2), name
+        assert ("sparse" in name) == (cfg.jacobian == "sparse"), name  # MuJoCo Warp's variants
     assert v["rigid_hands_capped_60hz_arm10"].humanoid.armature_body == pytest.approx(0.1)
 
 

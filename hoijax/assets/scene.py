@@ -58,6 +58,10 @@ def scene_variants() -> dict[str, SceneConfig]:
         "capped_60hz_arm10": dataclasses.replace(base, sim_dt=1 / 60, humanoid=arm10, **cap),
         "capped_cg": dataclasses.replace(base, solver="cg", **cap),
         "capped_sparse": dataclasses.replace(base, jacobian="sparse", **cap),
+        # MuJoCo Warp (EnvConfig.impl = "warp") steps sparse Jacobians only at these sizes
+        "capped_sparse_60hz_arm10": dataclasses.replace(base, jacobian="sparse", sim_dt=1 / 60, humanoid=arm10,
+                                                        **cap),
+        "rigid_hands_capped_sparse": dataclasses.replace(base, jacobian="sparse", humanoid=rigid, **cap),
         "capped_c32": dataclasses.replace(base, max_geom_pairs=16, max_contact_points=32),
         "rigid_hands_capped": dataclasses.replace(base, humanoid=rigid, **cap),
         "rigid_hands_capped_60hz_it2": dataclasses.replace(base, sim_dt=1 / 60, humanoid=rigid, **it2, **cap),

@@ -69,6 +69,19 @@ def body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
     return summarise_contacts(idx, c.geom, c.dist, contact_normal_forces(d))
 
 
+def warp_body_contacts(idx: ContactIndex, d) -> dict[str, jax.Array]:
+    """`body_contacts` of one env of MuJoCo Warp data. Warp keeps one contact list for the whole batch, so an
+    env finds its own contacts through its constraint rows: each contact row's efc_id is its contact's index."""
+    w = d._impl
+    rows = jp.arange(w.efc__type.shape[-1])
+    kinds = jp.array([int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS),
+                      int(mujoco.mjtConstraint.mjCNSTR_CONTACT_PYRAMIDAL)])
+    valid = (rows < w.nefc) & jp.isin(w.efc__type, kinds)
+    cid = jp.where(valid, w.efc__id, 0)
+    return summarise_contacts(idx, w.contact__geom[cid], w.contact__dist[cid], jp.where(valid, w.efc__force, 0.0),
+                              valid)
+
+
 def summarise_contacts(idx: ContactIndex, geom, dist, force, valid=None) -> dict[str, jax.Array]:
     """`body_contacts` of a list of contacts: geom pairs (n, 2), distance (n,), normal force (n,), and which
     rows are real (`valid`; padded rows of a fixed-size list are not)."""

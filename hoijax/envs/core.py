@@ -23,7 +23,7 @@ from mujoco import mjx
 from hoijax.assets.humanoid import actuated_bodies
 from hoijax.assets.scene import OBJECT_BODY, SceneConfig, build_model
 from hoijax.body import names
-from hoijax.envs.contacts import ContactIndex, body_contacts
+from hoijax.envs.contacts import ContactIndex, body_contacts, warp_body_contacts
 
 
 @struct.dataclass
@@ -46,6 +46,24 @@ class EnvConfig:
     min_root_height: float = 0.3  # m: below this the humanoid has fallen
     max_qvel: float = 1e3  # divergence guard: |qvel| above this counts as blown up
     object_pos: tuple[float, float, float] = (0.8, 0.0, 0.0)  # object placed in front, on the floor
+    # MJX implementation: "jax" (MJX's own) or "warp" (MuJoCo Warp kernels called from JAX; CUDA GPUs, and
+    # CPU for tests; needs warp-lang and a sparse Jacobian, docs/BENCHMARKS.md)
+    impl: str = "jax"
+    # warp: the envs stepped together. Warp keeps one contact list for all of them, sized nworld x the scene's
+    # max_contact_points; more envs than this drop contacts (with Warp's overflow warning)
+    nworld: int = 1
+    # warp: constraint rows per env (None: 8 x max_contact_points + nu; Warp does not cap the contacts as MJX's
+    # JAX impl does, and a 60 Hz batch of 8192 under random actions reached 509 rows in one env)
+    njmax: int | None = None
+
+    def __post_init__(self):
+        if self.impl not in ("jax", "warp"):
+            raise ValueError(f"EnvConfig.impl = {self.impl!r}; expected 'jax' or 'warp'")
+        if self.nworld < 1:
+            raise ValueError(f"EnvConfig.nworld = {self.nworld!r}; expected >= 1")
+        if self.impl == "warp" and self.scene.jacobian != "sparse":
+            raise ValueError(f"EnvConfig.impl = 'warp' needs SceneConfig.jacobian = 'sparse' (MuJoCo Warp has no "
+                             f"dense Jacobian above nv 60), got {self.scene.jacobian!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,13 +169,27 @@ def object_floor_height(m: mujoco.MjModel) -> float:
     return -lowest
 
 
+def put_mjx_model(m: mujoco.MjModel, impl: str = "jax") -> mjx.Model:
+    """The MJX model of m; warp: without Warp's per-step print when the solver uses all its iterations (MJX's
+    JAX solver stops there silently, and so does MuJoCo C)."""
+    if impl == "jax":
+        return mjx.put_model(m)
+    import warp
+    from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
+
+    warp.config.quiet = True  # no line per kernel module loaded (they would break `--json` output)
+    mx = mjx.put_model(m, impl="warp")
+    quiet = int(mx.opt._impl.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+    return mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=quiet)))
+
+
 class HumanoidEnv:
     """Humanoid (+ one free object) in MJX; actions are normalised PD targets in [-1, 1]."""
 
     def __init__(self, config: EnvConfig | None = None, mj_model: mujoco.MjModel | None = None):
         self.config = config or EnvConfig()
         self.mj_model = mj_model or build_model(self.config.object_name, self.config.scene)
-        self.mjx_model = mjx.put_model(self.mj_model)
+        self.mjx_model = put_mjx_model(self.mj_model, self.config.impl)
         self.n_substeps = self.config.scene.n_substeps
         m = self.mj_model
         self.has_object = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY) >= 0
@@ -183,6 +215,19 @@ class HumanoidEnv:
         new = copy.copy(self)
         new.host = HostPhysics(self.mj_model, self.n_substeps, self.contact_index, threads)
         return new
+
+    def make_data(self) -> mjx.Data:
+        """Fresh MJX data of this env's model and implementation (warp: with its contact and row buffers)."""
+        if self.config.impl == "jax":
+            return mjx.make_data(self.mjx_model)
+        cap = self.config.scene.max_contact_points if self.config.scene.max_contact_points > 0 else 128
+        njmax = self.config.njmax or 8 * cap + self.mj_model.nu
+        return mjx.make_data(self.mj_model, impl="warp", naconmax=self.config.nworld * cap, njmax=njmax)
+
+    def _contacts(self, data: mjx.Data) -> dict[str, jax.Array]:
+        if self.config.impl == "warp":
+            return warp_body_contacts(self.contact_index, data)
+        return body_contacts(self.contact_index, data)
 
     # -- sizes -----------------------------------------------------------------------------
     @property
@@ -235,18 +280,17 @@ class HumanoidEnv:
         if self.host is not None:
             return self.host.forward(data)
         data = mjx.forward(self.mjx_model, data)
-        return data, body_contacts(self.contact_index, data)
+        return data, self._contacts(data)
 
     def simulate(self, data: mjx.Data, ctrl: jax.Array) -> tuple[mjx.Data, dict]:
         """One control step of physics at PD targets ctrl, and the contacts it ends with."""
         if self.host is not None:
             return self.host.simulate(data, ctrl)
         data = self.physics_step(data, ctrl)
-        return data, body_contacts(self.contact_index, data)
+        return data, self._contacts(data)
 
     def reset(self, rng: jax.Array) -> State:
-        data = mjx.make_data(self.mjx_model).replace(qpos=self.init_qpos,
-                                                     ctrl=self.pd_targets(jp.zeros(self.action_size)))
+        data = self.make_data().replace(qpos=self.init_qpos, ctrl=self.pd_targets(jp.zeros(self.action_size)))
         data, contacts = self.forward(data)
         info = {"rng": rng, "step": jp.zeros((), jp.int32), "contacts": contacts,
                 "nan": jp.zeros((), bool), "truncated": jp.zeros((), bool)}
@@ -268,10 +312,12 @@ class HumanoidEnv:
         data, contacts = self.simulate(state.data, self.pd_targets(action, state.info))
         bad = ~(jp.isfinite(data.qpos).all() & jp.isfinite(data.qvel).all()) | (
             jp.abs(data.qvel).max() > self.config.max_qvel)
-        # NaN guard: keep the last data (zeroing whatever in it is non-finite) and end the episode
-        data = jax.tree_util.tree_map(
-            lambda new, old: jp.where(bad, jp.nan_to_num(old, nan=0.0, posinf=0.0, neginf=0.0), new)
-            if jp.issubdtype(new.dtype, jp.floating) else jp.where(bad, old, new), data, state.data)
+        # NaN guard: keep the last data (zeroing whatever in it is non-finite) and end the episode. Data.where
+        # merges per env (MuJoCo Warp's contact list is shared by the batch and must not be merged leaf by leaf)
+        old = jax.tree_util.tree_map(
+            lambda x: jp.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0) if jp.issubdtype(x.dtype, jp.floating)
+            else x, state.data)
+        data = data.where(bad, old)
         info = {**state.info, "step": state.info["step"] + 1,
                 "contacts": jax.tree_util.tree_map(lambda new, old: jp.where(bad, old, new), contacts,
                                                    state.info["contacts"]), "nan": bad}
@@ -285,6 +331,34 @@ class HumanoidEnv:
         return state.replace(data=data, obs=self.observation(data, info),
                              reward=jp.where(bad, 0.0, reward), done=(failed | truncated).astype(jp.float32),
                              metrics=metrics, info=info)
+
+
+def _batch_wide(path, tree) -> bool:
+    """Whether the leaf at `path` of a batched State is MuJoCo Warp's batch-wide data (the contact list that all
+    envs of the batch share) rather than a per-env array."""
+    from mujoco.mjx._src.types import Impl, tree_path_to_attr_str
+    from mujoco.mjx.warp import types as warp_types
+
+    data = getattr(tree, "data", None)
+    if getattr(data, "impl", None) != Impl.WARP or not path or getattr(path[0], "name", None) != "data":
+        return False
+    return not warp_types._BATCH_DIM["Data"].get(tree_path_to_attr_str(path[1:]), True)
+
+
+def select_envs(done: jax.Array, new: State, old: State) -> State:
+    """Per env of a batch (leading axis): `new` where done, else `old` (PPO's reset of ended episodes). Warp's
+    batch-wide contact list stays old's: the next physics step rebuilds it."""
+    def pick(path, n, o):
+        if _batch_wide(path, old):
+            return o
+        return jp.where(done.reshape(done.shape + (1,) * (o.ndim - 1)), n, o)
+
+    return jax.tree_util.tree_map_with_path(pick, new, old)
+
+
+def take_envs(states: State, idx: jax.Array) -> State:
+    """The envs `idx` of a batched State (e.g. start states drawn from a pool), Warp's batch-wide data as is."""
+    return jax.tree_util.tree_map_with_path(lambda path, x: x if _batch_wide(path, states) else x[idx], states)
 
 
 def mujoco_step(m: mujoco.MjModel, d: mujoco.MjData, ctrl: np.ndarray, n_substeps: int) -> None:

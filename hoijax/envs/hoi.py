@@ -147,14 +147,13 @@ class HOIImitationEnv(ClipTrackingEnv):
                  noise_key: jax.Array | None = None) -> State:
         """The reference state of clip `clip` at time t0 (s), body and object (StartNoise on the body's
         hinges and root with `noise_key`; the object starts exactly at its reference)."""
-        from mujoco import mjx
 
         clip, t0 = jp.asarray(clip, jp.int32), jp.asarray(t0, jp.float32)
         info = {"rng": k_next, "step": jp.zeros((), jp.int32), "clip": clip, "t0": t0}
         ref = jax.tree_util.tree_map(lambda x: x[0], self._reference(info))
         qpos, qvel = self.start_qpos_qvel(ref, noise_key)
         ctrl = ref["dof"][self._act_dof]
-        data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+        data = self.make_data().replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data, contacts = self.forward(data)
         info |= {"contacts": contacts, "nan": jp.zeros((), bool),
                  "truncated": jp.zeros((), bool), "contact_miss": jp.zeros(2, jp.int32),

@@ -212,13 +212,12 @@ class ImitationEnv(ClipTrackingEnv):
     def reset_at(self, clip: jax.Array, t0: jax.Array, k_next: jax.Array,
                  noise_key: jax.Array | None = None) -> State:
         """The reference state of clip `clip` at time t0 (s) (evaluation starts clips at t0 = 0, no noise)."""
-        from mujoco import mjx
 
         clip, t0 = jp.asarray(clip, jp.int32), jp.asarray(t0, jp.float32)
         ref = reference_at(self.lib, clip, t0)
         qpos, qvel = self.start_qpos_qvel(ref, noise_key)
         ctrl = self._ctrl_base.at[self._body_act].set(ref["dof"][self._act_dof][self._body_act])
-        data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+        data = self.make_data().replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
         data, contacts = self.forward(data)
         lift = jp.zeros(()) if noise_key is None else (
             self.cfg.start_noise.reference_lift * jax.random.normal(jax.random.fold_in(noise_key, 1), ()))

@@ -80,7 +80,9 @@ class ExpertRunConfig:
     ppo: PPOConfig = PPOConfig()
     hidden: tuple[int, ...] = (1024, 1024, 512)
     ckpt_every: int = 20  # PPO updates
-    physics: str = "mjx"  # "mjx", or "host": MuJoCo C on the CPU behind a callback (envs.host; no accelerator)
+    # "mjx" (MJX's JAX physics), "warp" (MJX's MuJoCo Warp physics, sparse Jacobian; 4-7x the env steps/s on an
+    # H100, docs/BENCHMARKS.md), or "host": MuJoCo C on the CPU behind a callback (envs.host; no accelerator)
+    physics: str = "mjx"
     threads: int | None = None  # host physics: worker threads (default: all cores)
     # share of clip draws by each clip's failure rate (PHC's hard negative mining; train.sampling); 0: off
     failure_sampling: float = 0.0
@@ -96,15 +98,26 @@ class ExpertRunConfig:
     start_noise: StartNoise = StartNoise()  # noise on training starts (ImitationConfig / HOIConfig.start_noise)
 
 
-def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0,
-             start_noise: StartNoise | None = None):
-    from hoijax.assets.humanoid import HumanoidConfig
+def physics_env_config(object_name: str | None, scene=None, impl: str = "jax", nworld: int = 1):
+    """EnvConfig of the default scene in MJX implementation `impl`; warp steps it with a sparse Jacobian (the
+    same physics: MuJoCo C holds the statue and tracks alike with either, docs/BENCHMARKS.md)."""
     from hoijax.assets.scene import SceneConfig
     from hoijax.envs.core import EnvConfig
+
+    scene = scene or SceneConfig()
+    if impl == "warp":
+        scene = dataclasses.replace(scene, jacobian="sparse")
+    return EnvConfig(object_name=object_name, scene=scene, impl=impl, nworld=nworld)
+
+
+def make_env(lib: MotionLibrary, hands: str = "rigid", action: str = "absolute", first_frame_prob: float = 0.0,
+             start_noise: StartNoise | None = None, impl: str = "jax", nworld: int = 1):
+    from hoijax.assets.humanoid import HumanoidConfig
+    from hoijax.assets.scene import SceneConfig
     from hoijax.envs.imitation import ActionConfig, ImitationConfig, ImitationEnv
 
     scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=hands))
-    return ImitationEnv(lib, ImitationConfig(env=EnvConfig(object_name=None, scene=scene),
+    return ImitationEnv(lib, ImitationConfig(env=physics_env_config(None, scene, impl, nworld),
                                              action=ActionConfig(mode=action), first_frame_prob=first_frame_prob,
                                              start_noise=start_noise or StartNoise()))
 
@@ -137,12 +150,11 @@ def hoi_clips(object_name: str, root: Path | None = None, split: str | None = "t
 
 
 def make_hoi_env(lib: MotionLibrary, object_name: str, action: str = "absolute", first_frame_prob: float = 0.0,
-                 start_noise: StartNoise | None = None):
-    from hoijax.envs.core import EnvConfig
+                 start_noise: StartNoise | None = None, impl: str = "jax", nworld: int = 1):
     from hoijax.envs.hoi import HOIConfig, HOIImitationEnv
     from hoijax.envs.imitation import ActionConfig
 
-    cfg = HOIConfig(env=EnvConfig(object_name=object_name), action=ActionConfig(mode=action),
+    cfg = HOIConfig(env=physics_env_config(object_name, None, impl, nworld), action=ActionConfig(mode=action),
                     first_frame_prob=first_frame_prob, start_noise=start_noise or StartNoise())
     return HOIImitationEnv(lib, cfg)
 
@@ -200,9 +212,14 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
         raise ValueError("balance needs include: the name parts whose clips share the draws equally")
     weights = group_weights([c.name for c in clips], include) if balance else None
     env = make_env(build_library(clips, fitted_skeleton().offsets, weights), cfg.hands, cfg.action,
-                   cfg.first_frame_prob, cfg.start_noise)
+                   cfg.first_frame_prob, cfg.start_noise, *_impl_nworld(cfg))
     return train_expert(run_dir, env, [c.name for c in clips], cfg, "full_body", updates, minutes, seed, log, mesh,
                         t_build, init)
+
+
+def _impl_nworld(cfg: ExpertRunConfig) -> tuple[str, int]:
+    """The env's MJX implementation and, for warp, how many envs step together (the batch, or the reset pool)."""
+    return ("warp", max(cfg.ppo.num_envs, cfg.ppo.reset_pool)) if cfg.physics == "warp" else ("jax", 1)
 
 
 def group_weights(clip_names: list[str], parts: tuple[str, ...]) -> np.ndarray:
@@ -231,7 +248,7 @@ def train_hoi(run_dir: Path, pack: Path, object_name: str, cfg: ExpertRunConfig 
     if not clips:
         raise ValueError(f"pack {pack} holds no clips of object {object_name!r}")
     env = make_hoi_env(build_library(clips, fitted_skeleton().offsets), object_name, cfg.action,
-                       cfg.first_frame_prob, cfg.start_noise)
+                       cfg.first_frame_prob, cfg.start_noise, *_impl_nworld(cfg))
     return train_expert(run_dir, env, [c.name for c in clips], cfg, f"hoi_{object_name}", updates, minutes, seed,
                         log, mesh, t_build, init)
 
@@ -304,8 +321,8 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     ceiling on the run's total (None: none), so a run resumed at or past it says so and trains nothing."""
     from hoijax.experts.policy import PolicyConfig
 
-    if cfg.physics not in ("mjx", "host"):
-        raise ValueError(f"unknown physics {cfg.physics!r}; expected mjx or host")
+    if cfg.physics not in ("mjx", "warp", "host"):
+        raise ValueError(f"unknown physics {cfg.physics!r}; expected mjx, warp or host")
     env = env.on_host(cfg.threads) if cfg.physics == "host" else env
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ import optax
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from hoijax.envs.core import select_envs, take_envs
 from hoijax.experts.policy import (
     MLP,
     Normalizer,
@@ -277,7 +278,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             if pool is None:
                 return reset(jax.random.split(k, cfg.num_envs))
             pick = jax.random.randint(k, (cfg.num_envs,), 0, cfg.reset_pool)
-            return jax.tree.map(lambda x: x[pick], pool)
+            return take_envs(pool, pick)
 
         def one(carry, _):
             env_state, key = carry
@@ -292,8 +293,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
                 reward = truncation_bootstrap(reward, truncated, value_fn(s.value, s.norm, nxt.obs), cfg.gamma)
             fresh = fresh_states(k_reset)
             done = nxt.done > 0
-            pick = lambda f, n: jp.where(done.reshape(done.shape + (1,) * (n.ndim - 1)), f, n)
-            env_next = shard_envs(jax.tree.map(pick, fresh, nxt))
+            env_next = shard_envs(select_envs(done, fresh, nxt))
             out = {"obs": obs, "action": a, "log_prob": ex["log_prob"], "mu": ex["mu"], "value": v,
                    "reward": reward, "done": nxt.done, "episode_reward": nxt.reward}
             if num_clips:
