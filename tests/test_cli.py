@@ -109,3 +109,24 @@ def test_eval_expert_pd_on_object_clips_plays_the_object_and_judges_it(tmp_path,
     assert rests["success"] and rests["duration_s"] > 1.4
     # the reference rises 1.5 m in 1.5 s while the box stays on the floor: 0.3 m apart after ~0.3 s
     assert not flies["success"] and 0.2 < flies["duration_s"] < 0.5
+
+
+def test_eval_expert_in_warp_prints_only_its_json(tmp_path, capsys):
+    """--backend warp (MJX's MuJoCo Warp physics, on the CPU here): standing is held, a reference that flies off
+    is not, and Warp's own banner and kernel-load lines stay off stdout (it must parse as one JSON document)."""
+    import numpy as np
+
+    from hoijax.assets.scene import build_model
+    from hoijax.data.clip import from_arrays, save_clip_pack
+    from hoijax.envs.core import standing_height
+
+    h = standing_height(build_model(None)) + 0.002
+    T = 20
+    stand = lambda name, z: from_arrays(name, 30.0, np.stack([np.zeros(T), np.zeros(T), z], -1),  # noqa: E731
+                                        np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
+    pack = tmp_path / "pack.npz"
+    save_clip_pack(pack, [stand("stand", np.full(T, h)), stand("fly", h + np.linspace(0.0, 1.5, T))])
+    assert main(["eval-expert", "--pack", str(pack), "--backend", "warp", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["backend"] == "warp"
+    assert {r["clip"]: r["success"] for r in out["per_clip"]} == {"stand": True, "fly": False}

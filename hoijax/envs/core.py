@@ -177,7 +177,8 @@ def put_mjx_model(m: mujoco.MjModel, impl: str = "jax") -> mjx.Model:
     import warp
     from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
 
-    warp.config.quiet = True  # no line per kernel module loaded (they would break `--json` output)
+    # no banner, and no line per kernel module loaded (on stdout, they would break `--json` output)
+    warp.config.quiet, warp.config.log_level = True, max(warp.config.log_level, warp.LOG_WARNING)
     mx = mjx.put_model(m, impl="warp")
     quiet = int(mx.opt._impl.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
     return mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=quiet)))
