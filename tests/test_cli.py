@@ -50,7 +50,8 @@ def test_default_checkpoint_finds_the_cpu_variant(tmp_path):
         default_checkpoint("hoi", "smallbox", root=tmp_path)
 
 
-def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
+def _stand_and_fly_pack(tmp_path, T: int):
+    """A clip pack of two T-frame references: 'stand' (the rest pose on the floor) and 'fly' (rising 1.5 m)."""
     import numpy as np
 
     from hoijax.assets.scene import build_model
@@ -58,11 +59,15 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     from hoijax.envs.core import standing_height
 
     h = standing_height(build_model(None)) + 0.002
-    T = 45
     stand = lambda name, z: from_arrays(name, 30.0, np.stack([np.zeros(T), np.zeros(T), z], -1),  # noqa: E731
                                         np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
     pack = tmp_path / "pack.npz"
     save_clip_pack(pack, [stand("stand", np.full(T, h)), stand("fly", h + np.linspace(0.0, 1.5, T))])
+    return pack
+
+
+def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
+    pack = _stand_and_fly_pack(tmp_path, 45)
     assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "walk"]) == 2
     assert "['walk'] are not in" in capsys.readouterr().err
     assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "--json"]) == 0
@@ -114,18 +119,7 @@ def test_eval_expert_pd_on_object_clips_plays_the_object_and_judges_it(tmp_path,
 def test_eval_expert_in_warp_prints_only_its_json(tmp_path, capsys):
     """--backend warp (MJX's MuJoCo Warp physics, on the CPU here): standing is held, a reference that flies off
     is not, and Warp's own banner and kernel-load lines stay off stdout (it must parse as one JSON document)."""
-    import numpy as np
-
-    from hoijax.assets.scene import build_model
-    from hoijax.data.clip import from_arrays, save_clip_pack
-    from hoijax.envs.core import standing_height
-
-    h = standing_height(build_model(None)) + 0.002
-    T = 20
-    stand = lambda name, z: from_arrays(name, 30.0, np.stack([np.zeros(T), np.zeros(T), z], -1),  # noqa: E731
-                                        np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
-    pack = tmp_path / "pack.npz"
-    save_clip_pack(pack, [stand("stand", np.full(T, h)), stand("fly", h + np.linspace(0.0, 1.5, T))])
+    pack = _stand_and_fly_pack(tmp_path, 20)
     assert main(["eval-expert", "--pack", str(pack), "--backend", "warp", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["backend"] == "warp"

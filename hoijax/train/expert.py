@@ -80,7 +80,7 @@ class ExpertRunConfig:
     ppo: PPOConfig = PPOConfig()
     hidden: tuple[int, ...] = (1024, 1024, 512)
     ckpt_every: int = 20  # PPO updates
-    # "mjx" (MJX's JAX physics), "warp" (MJX's MuJoCo Warp physics, sparse Jacobian; 4-7x the env steps/s on an
+    # "mjx" (MJX's JAX physics), "warp" (MJX's MuJoCo Warp physics, sparse Jacobian; 3x the PPO env steps/s on an
     # H100, docs/BENCHMARKS.md), or "host": MuJoCo C on the CPU behind a callback (envs.host; no accelerator)
     physics: str = "mjx"
     threads: int | None = None  # host physics: worker threads (default: all cores)
