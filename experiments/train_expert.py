@@ -94,6 +94,12 @@ def main(argv=None) -> int:
                    help="a shipped checkpoint folder to start a run dir without a checkpoint from")
     p.add_argument("--value-warmup", type=int, default=50,
                    help="updates that fit only the value net when --init-from holds none of these widths")
+    p.add_argument("--refit-value", action="store_true",
+                   help="hold the policy --value-warmup updates after --init-from even when its value net fits, "
+                        "which then refits (after a change of its targets, e.g. --truncation-value)")
+    p.add_argument("--truncation-value", choices=["state", "next"], default="state",
+                   help="the V a truncated episode is bootstrapped from: state, V(s_t) (rl_games); next, V(s') "
+                        "(before session 30; it diverged, hoijax/train/ppo.py)")
     p.add_argument("--first-frame", type=float, default=0.0,
                    help="share of starts at a clip's first frame (the rest: uniform in time; 0: all uniform)")
     p.add_argument("--start-noise", default="0,0,0", metavar="ANGLE,ANGLE_VEL,ROOT_VEL",
@@ -159,12 +165,13 @@ def main(argv=None) -> int:
 
     ppo = dataclasses.replace(PPOConfig(), num_envs=a.envs, horizon=a.horizon, num_minibatches=a.minibatches,
                               num_epochs=a.epochs, reset_pool=a.reset_pool, value_hidden=widths(a.value_hidden),
-                              kl_threshold=a.kl_threshold,
+                              kl_threshold=a.kl_threshold, truncation_value=a.truncation_value,
                               **({"learning_rate": a.lr} if a.lr is not None else {}))
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
-                          value_warmup=a.value_warmup, first_frame_prob=a.first_frame, keep_every=a.keep_every,
+                          value_warmup=a.value_warmup, refit_value=a.refit_value, first_frame_prob=a.first_frame,
+                          keep_every=a.keep_every,
                           start_noise=start_noise())
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)

@@ -42,8 +42,13 @@ class Reach2D:
 
 
 class Endless:
-    """Reward 1 every step from one observation; no failure, only a time limit of 4 steps (truncation)."""
+    """Reward 1 every step from one observation; no failure, only a time limit of 4 steps (truncation). The
+    step that ends an episode observes `end_obs`, a state no training sample has (the env resets after it),
+    as the state a reference clip ends in."""
     observation_size, action_size = 2, 1
+
+    def __init__(self, end_obs=(1.0, 1.0)):
+        self.end_obs = jp.asarray(end_obs, jp.float32)
 
     def reset(self, key):
         return ToyStateInfo(jp.zeros((), jp.int32), jp.ones(2), jp.zeros(()), jp.zeros(()), {},
@@ -52,14 +57,16 @@ class Endless:
     def step(self, s, a):
         t = s.t + 1
         end = t >= 4
-        return s.replace(t=t, reward=jp.ones(()), done=end.astype(jp.float32), info={"truncated": end})
+        return s.replace(t=t, obs=jp.where(end, self.end_obs, jp.ones(2)), reward=jp.ones(()),
+                         done=end.astype(jp.float32), info={"truncated": end})
 
 
-def _value_after_training(bootstrap: bool) -> float:
+def _value_after_training(bootstrap: bool, truncation_value: str = "state", end_obs=(1.0, 1.0)) -> float:
     pcfg = PolicyConfig(obs_size=2, action_size=1, hidden=(4,), activation="tanh", log_std_init=-1.0)
     cfg = PPOConfig(num_envs=8, horizon=8, num_epochs=4, num_minibatches=2, learning_rate=3e-2, gamma=0.9,
-                    value_hidden=(8,), bootstrap_truncation=bootstrap, normalizer_warmup=0)
-    init, update = make_ppo(Endless(), pcfg, cfg)
+                    value_hidden=(8,), bootstrap_truncation=bootstrap, normalizer_warmup=0,
+                    truncation_value=truncation_value)
+    init, update = make_ppo(Endless(end_obs), pcfg, cfg)
     s = init(jax.random.PRNGKey(0))
     for _ in range(150):
         s, m = update(s)
@@ -72,6 +79,18 @@ def test_truncated_episodes_are_bootstrapped():
     be the mean 4-step return (1 + 1.9 + 2.71 + 3.44) / 4 = 2.26."""
     assert abs(_value_after_training(True) - 10.0) < 1.5
     assert abs(_value_after_training(False) - 2.26) < 0.5
+
+
+def test_truncation_bootstraps_from_the_state_the_action_was_taken_in():
+    """The episode ends in an observation (3, -2) that no update fits. rl_games' bootstrap, V(s_t), still
+    gives the endless return 10; bootstrapping from V(s') takes the value net's extrapolation to (3, -2)
+    into every target, and lands elsewhere."""
+    far = (3.0, -2.0)
+    assert abs(_value_after_training(True, "state", far) - 10.0) < 1.5
+    assert abs(_value_after_training(True, "next", far) - 10.0) > 3.0
+    with pytest.raises(ValueError, match="truncation_value 'last'"):
+        make_ppo(Endless(), PolicyConfig(obs_size=2, action_size=1, hidden=(4,)),
+                 PPOConfig(num_envs=2, horizon=2, truncation_value="last"))
 
 
 def test_truncation_bootstrap_and_bounds_loss_by_hand():
@@ -347,6 +366,9 @@ def test_a_run_starts_from_a_shipped_checkpoint(tmp_path):
             np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(r.norm.mean, s.norm.mean, rtol=1e-6)
     assert _start_config(run_cfg, tmp_path / "fresh", out).ppo.policy_frozen_until == 0
+    refit = dataclasses.replace(run_cfg, refit_value=True)  # the shipped value net kept, refitted 5 updates
+    assert _start_config(refit, tmp_path / "fresh", out, lines.append).ppo.policy_frozen_until == 2 + 5
+    assert "its value net refits" in lines[-1]
     # value widths that differ from the shipped net's: a fresh value net, the policy held 5 updates
     wide = dataclasses.replace(run_cfg, ppo=dataclasses.replace(cfg, value_hidden=(16,)))
     assert _start_config(wide, tmp_path / "fresh", out, lines.append).ppo.policy_frozen_until == 2 + 5

@@ -90,6 +90,9 @@ class ExpertRunConfig:
     # a start from a shipped checkpoint without a value net (of these widths) holds the policy this many
     # updates while a fresh value net is fitted to it (PPOConfig.policy_frozen_until)
     value_warmup: int = 50
+    # hold the policy value_warmup updates after a start from a shipped checkpoint even when its value net fits,
+    # which then refits (its targets changed: PPOConfig.truncation_value, session 30)
+    refit_value: bool = False
     first_frame_prob: float = 0.0  # share of starts at a clip's first frame (ImitationConfig.first_frame_prob)
     # every this many updates the weights are also kept in <run_dir>/kept/update_<n>/ (rl_games' and PHC's
     # numbered checkpoints): evaluations of one run swing by several clips between checkpoints, so the
@@ -294,7 +297,8 @@ def init_from(s: PPOState, path: Path, pcfg, value_hidden: tuple[int, ...], log=
 
 def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=print) -> ExpertRunConfig:
     """The run's config with `policy_frozen_until` set: the saved run's on resume; for a start from a shipped
-    checkpoint without a value net of the run's widths, its update count + cfg.value_warmup."""
+    checkpoint without a value net of the run's widths (or with cfg.refit_value), its update count +
+    cfg.value_warmup."""
     from hoijax.experts.shipped import load_value
 
     source = checkpoint.newest(run_dir, ("ppo", "weights"), "updates")
@@ -304,9 +308,10 @@ def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=pr
         value = load_value(init)
         fits = value is not None and tuple(value[0]) == tuple(cfg.ppo.value_hidden)
         start = json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"]
-        frozen = 0 if fits else start + cfg.value_warmup
+        frozen = 0 if fits and not cfg.refit_value else start + cfg.value_warmup
         if frozen:
-            log(f"[expert] the policy is held until update {frozen} while a value net is fitted to it")
+            log(f"[expert] the policy is held until update {frozen} while "
+                f"{'its value net refits' if fits else 'a value net is fitted to it'}")
     else:
         frozen = 0
     frozen = max(int(frozen), cfg.ppo.policy_frozen_until)

@@ -10,9 +10,14 @@ clip 0.2, Adam at 2e-5 (or rl_games' KL-adaptive rate, `PPOConfig.kl_threshold`)
 observation normalisation (updated from each rollout; the first update fits it alone), large minibatches,
 normalised advantages, the bounds loss on the action mean (coefficient 10, soft bound 1), gradient clipping
 (per network, so the value error does not shrink the policy's step). An episode that ends without failing
-(the env's `info["truncated"]`: the time limit, or the reference clip ran out) is bootstrapped: that step's
-reward becomes r + gamma V(s'), as rl_games' value bootstrap on time-outs does, since nothing in the
-observation announces the end; failures (terminations) end with value 0.
+(the env's `info["truncated"]`: the time limit, or the reference clip ran out) is bootstrapped, since nothing
+in the observation announces the end: that step's reward becomes r + gamma V(s_t), the value of the state the
+action was taken in, as rl_games' value bootstrap on time-outs does (`PPOConfig.truncation_value`). Failures
+(terminations) end with value 0. Bootstrapping from V(s'), the state the clip ended in, diverged: s' is never
+a training sample (the env resets), so its value is extrapolated, and each rollout fed that extrapolation
+back into the states before it. Session 30 measured V(s') = 113 at the end of the DeepMimic jump, above the
+1 / (1 - gamma) = 100 that rewards of at most 1 allow, and the full-body run's mean value rose 8.5 -> 62
+over 1,800 updates and its value loss 2.5 -> 550 (docs/EXPERTS.md).
 Any env with `reset(key) -> State`, `step(State, action) -> State` (State with obs, reward, done,
 metrics) and `observation_size` / `action_size` works (a toy env tests the algorithm). An env that holds
 large arrays (a motion library) exposes them as `env.data()` and `env.bind(data) -> env`: they are then
@@ -64,7 +69,10 @@ class PPOConfig:
     policy_frozen_until: int = 0
     max_grad_norm: float = 1.0  # clips the policy's and the value's gradient each to this global norm
     bounds_loss_coef: float = 10.0  # rl_games' bound loss (PHC, InterMimic): sum of relu(|mu| - 1)^2
-    bootstrap_truncation: bool = True  # r + gamma V(s') on truncated steps (module docstring)
+    bootstrap_truncation: bool = True  # r + gamma V on truncated steps (module docstring)
+    # which V: "state", V(s_t) of the step's own observation (rl_games); "next", V(s') of the observation the
+    # episode ended in (hoijax before session 30; it diverged, module docstring)
+    truncation_value: str = "state"
     value_hidden: tuple[int, ...] = (1024, 512)
     reward_scale: float = 1.0
     # envs that end take a fresh start state from a pool of this many, drawn once per rollout (0: a fresh
@@ -162,9 +170,9 @@ def bounds_loss(mu: jax.Array, soft_bound: float = 1.0) -> jax.Array:
     return jp.mean(jp.sum(high ** 2 + low ** 2, -1))
 
 
-def truncation_bootstrap(reward, truncated, next_value, gamma: float):
-    """r + gamma V(s') where the episode was truncated (not failed), else r."""
-    return reward + gamma * jp.where(truncated, next_value, 0.0)
+def truncation_bootstrap(reward, truncated, value, gamma: float):
+    """r + gamma V where the episode was truncated (not failed), else r (V: PPOConfig.truncation_value's)."""
+    return reward + gamma * jp.where(truncated, value, 0.0)
 
 
 def _truncated(state):
@@ -217,6 +225,8 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
     if policy_cfg.obs_size != env.observation_size or policy_cfg.action_size != env.action_size:
         raise ValueError(f"policy sizes ({policy_cfg.obs_size}, {policy_cfg.action_size}) do not match the env's "
                          f"({env.observation_size}, {env.action_size})")
+    if cfg.truncation_value not in ("state", "next"):
+        raise ValueError(f"truncation_value {cfg.truncation_value!r}; expected 'state' or 'next'")
     value_net = _value_net(cfg)
     if cfg.kl_threshold is None:  # the optimizer state keeps the layout of runs saved before the schedule
         adam = optax.adam(cfg.learning_rate)
@@ -289,8 +299,9 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             nxt = step(env_state, a)
             reward = nxt.reward * cfg.reward_scale
             truncated = _truncated(nxt) if cfg.bootstrap_truncation else None
-            if truncated is not None:  # V of the state the episode ended in, before the reset replaces it
-                reward = truncation_bootstrap(reward, truncated, value_fn(s.value, s.norm, nxt.obs), cfg.gamma)
+            if truncated is not None:  # "next": V of the state the episode ended in, before the reset replaces it
+                boot = v if cfg.truncation_value == "state" else value_fn(s.value, s.norm, nxt.obs)
+                reward = truncation_bootstrap(reward, truncated, boot, cfg.gamma)
             fresh = fresh_states(k_reset)
             done = nxt.done > 0
             env_next = shard_envs(select_envs(done, fresh, nxt))
