@@ -408,3 +408,16 @@ def test_set_matmul_precision_sets_jax_config_and_refuses_unknown_names():
             set_matmul_precision("tf16")
     finally:
         jax.config.update("jax_default_matmul_precision", before)
+
+
+def test_value_check_returns_by_hand():
+    """experiments/value_check.py's returns: G_t = r_t + gamma G_{t+1} from the bootstrap value after the end."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "value_check.py"
+    spec = importlib.util.spec_from_file_location("value_check", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    # G_2 = 3 + 0.5 * 8 = 7, G_1 = 0 + 0.5 * 7 = 3.5, G_0 = 1 + 0.5 * 3.5 = 2.75
+    np.testing.assert_allclose(mod.discounted_returns(np.array([1.0, 0.0, 3.0]), 8.0, 0.5), [2.75, 3.5, 7.0])

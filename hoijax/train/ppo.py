@@ -16,8 +16,8 @@ action was taken in, as rl_games' value bootstrap on time-outs does (`PPOConfig.
 (terminations) end with value 0. Bootstrapping from V(s'), the state the clip ended in, diverged: s' is never
 a training sample (the env resets), so its value is extrapolated, and each rollout fed that extrapolation
 back into the states before it. Session 30 measured V(s') = 113 at the end of the DeepMimic jump, above the
-1 / (1 - gamma) = 100 that rewards of at most 1 allow, and the full-body run's mean value rose 8.5 -> 62
-over 1,800 updates and its value loss 2.5 -> 550 (docs/EXPERTS.md).
+1 / (1 - gamma) = 100 that rewards of at most 1 allow, and 580 after 925 more updates; the full-body run's
+mean value rose 8.5 -> 62 over 1,800 updates and its value loss 2.5 -> 550 (docs/EXPERTS.md).
 Any env with `reset(key) -> State`, `step(State, action) -> State` (State with obs, reward, done,
 metrics) and `observation_size` / `action_size` works (a toy env tests the algorithm). An env that holds
 large arrays (a motion library) exposes them as `env.data()` and `env.bind(data) -> env`: they are then
