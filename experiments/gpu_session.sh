@@ -142,11 +142,12 @@ start() {
   # Session 27 drew clips uniformly and the two DeepMimic runs (2 of 88 clips) lost ground: --balance-clips gives
   # each FULL_CLIPS part an equal share
   # --refit-value: the shipped full-body value net learnt under the V(s') truncation bootstrap, which inflated it
-  # (session 30: V 113 where the DeepMimic jump ends, above the 100 bound; hoijax/train/ppo.py); the policy waits 50 updates while it
-  # refits to rl_games' V(s_t) rule. Drop it once a shipped expert was trained under that rule.
+  # (session 30: V 234 where the DeepMimic jump ends, above the bound of 100; hoijax/train/ppo.py); the policy waits
+  # 100 updates while it refits to rl_games' V(s_t) rule (on the CPU, 224 updates of 64 envs brought the jump's last
+  # V 202 -> 146). Drop it once a shipped expert was trained under that rule.
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 3e-6 --kl-threshold 0.03 --action residual --failure-sampling 0.5 \
-    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips --refit-value $(full_init) $(warp_physics) ${FULL_ARGS:-}
+    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips --refit-value --value-warmup 100 $(full_init) $(warp_physics) ${FULL_ARGS:-}
   # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
   # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
   [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
