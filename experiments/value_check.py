@@ -1,5 +1,5 @@
 """Does a shipped full-body expert's value net agree with the returns it earns? One deterministic rollout per clip
-from frame 0 (MJX, Warp or JAX physics, on any platform), V along it against the discounted return, bootstrapped
+from frame 0 (MJX's Warp or JAX physics, on any platform), V along it against the discounted return, bootstrapped
 where the clip ran out as PPO does. Session 30 found the V(s') truncation bootstrap diverging with it: V = 580
 where the DeepMimic jump ends, against the 1 / (1 - gamma) = 100 that rewards of at most 1 allow.
 
