@@ -288,7 +288,8 @@ def _eval_expert(args) -> int:
         rows.append(dataclasses.asdict(r))
         if not args.json:
             print(f"{r.clip}: success {r.success}, MPJPE {r.mpjpe_mm:.1f} mm "
-                  f"(root-relative {r.mpjpe_local_mm:.1f}), tracked {r.duration_s:.2f} s")
+                  f"(root-relative {r.mpjpe_local_mm:.1f}), tracked {r.duration_s:.2f} s"
+                  + (f", failed on {r.failure}" if r.failure else ""))
     summary = summarize([ClipResult(**row) for row in rows])
     print(json.dumps({**info, **summary, "per_clip": rows}, indent=1) if args.json else json.dumps(summary))
     return 0

@@ -39,16 +39,26 @@ def test_pd_tracking_holds_a_standing_pose(model):
     r = evaluate_clip(model, _clip("stand", np.full(60, h)), fitted_skeleton().offsets, pd_tracking,
                       SceneConfig().n_substeps)
     assert r.success and r.duration_s == pytest.approx(59 / 30) and r.mpjpe_mm < 30.0
-    assert 0.0 <= r.mpjpe_local_mm < 30.0
+    assert 0.0 <= r.mpjpe_local_mm < 30.0 and r.failure == ""
 
 
 def test_pd_tracking_cannot_fly(model):
     h = standing_height(model) + 0.002
     fly = _clip("fly", h + np.linspace(0.0, 1.5, 60))  # the root rises 1.5 m in 2 s with no support
     r = evaluate_clip(model, fly, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps)
-    assert not r.success and r.duration_s < 0.6  # 0.25 m behind after ~0.3 s
+    assert not r.success and r.duration_s < 0.6 and r.failure == "body"  # 0.25 m behind after ~0.3 s
     s = summarize([r, r])
-    assert s["success_rate"] == 0.0 and s["clips"] == 2
+    assert s["success_rate"] == 0.0 and s["clips"] == 2 and s["failures"] == {"body": 2}
+
+
+def test_failure_names_the_criterion_that_ended_the_clip(model):
+    """A standing clip judged with a root-height bound above the standing pelvis fails at once on it."""
+    from hoijax.eval.imitation import SuccessRule
+
+    h = standing_height(model) + 0.002
+    r = evaluate_clip(model, _clip("stand", np.full(20, h)), fitted_skeleton().offsets, pd_tracking,
+                      SceneConfig().n_substeps, rule=SuccessRule("mean", 0.5, min_root_height=h + 0.5))
+    assert not r.success and r.failure == "root_height" and r.duration_s == 0.0
 
 
 def test_object_rule_on_a_real_hoi_clip(data_root):
@@ -56,7 +66,7 @@ def test_object_rule_on_a_real_hoi_clip(data_root):
     from hoijax.assets.objects import load_object
     from hoijax.data import omomo
     from hoijax.data.clip import crop
-    from hoijax.eval.imitation import HOI_RULE, object_reference_state
+    from hoijax.eval.imitation import HOI_RULE, SuccessRule, object_reference_state
 
     clip = crop(omomo.load_clips(["sub2_largetable_000"], root=data_root)[0], 60, 150)
     m = build_model("largetable")
@@ -70,7 +80,11 @@ def test_object_rule_on_a_real_hoi_clip(data_root):
     # PD tracking of the body only: the table is carried at first, then falls or lags past 0.3 m
     r = evaluate_clip(m, clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
                       rule=HOI_RULE, object_points=pts)
-    assert 0.0 < r.duration_s < 89 / 30 and not r.success
+    assert 0.0 < r.duration_s < 89 / 30 and not r.success and r.failure in ("body", "object")
+    # an object bound of 0.1 mm: the first step moves the table further than that, the body stays within 5 m
+    tight = evaluate_clip(m, clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
+                          rule=SuccessRule("mean", 5.0, 0.0, 1e-4), object_points=pts)
+    assert tight.failure == "object" and tight.duration_s == 0.0
     with pytest.raises(ValueError, match="judges the object"):
         evaluate_clip(build_model(None), clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
                       rule=HOI_RULE, object_points=pts)
@@ -128,6 +142,7 @@ def test_mjx_evaluation_agrees_with_mujoco_c(model):
     want = [evaluate_clip(env.mj_model, c, fitted_skeleton().offsets, pd_tracking, env.n_substeps) for c in clips]
     assert [r.clip for r in got] == ["stand", "fly"]
     assert [r.success for r in got] == [r.success for r in want] == [True, False]
+    assert [r.failure for r in got] == [r.failure for r in want] == ["", "body"]
     assert abs(got[1].duration_s - want[1].duration_s) <= 2 / 30  # the same failure frame, give or take
     assert abs(got[0].mpjpe_mm - want[0].mpjpe_mm) < 5.0
     assert abs(got[0].mpjpe_local_mm - want[0].mpjpe_local_mm) < 5.0 and np.isfinite(got[1].mpjpe_local_mm)

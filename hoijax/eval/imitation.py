@@ -5,7 +5,8 @@ Each clip is played from its first frame (reference state: pose and velocities) 
 the controller gives PD targets every control step. Per clip: success (the clip completes without any
 tracked body more than 0.25 m from the reference, PHC's termination), mean per-joint position error
 (MPJPE, mm, over the 22 body bodies, frames before termination), the same error with both poses taken
-relative to their root (PHC's local MPJPE, which leaves out global drift) and the duration tracked (s).
+relative to their root (PHC's local MPJPE, which leaves out global drift), the duration tracked (s) and,
+for a failed clip, the criterion that ended it (`FAILURES`).
 
 `pd_tracking` is the controller that needs no training: the PD target is the reference's next pose.
 It is the floor every trained expert must beat: gravity and contacts break open-loop tracking within
@@ -27,6 +28,9 @@ from hoijax.data.clip import MotionClip, crop, kinematics
 from hoijax.envs.core import actuator_maps
 
 TRACKED = np.array([names.BODY_INDEX[b] for b in ("Pelvis", *names.BODY_JOINTS)])
+# the criterion that ended a failed clip, checked in this order ("" when it completed): a non-finite state,
+# the body error past the rule's bound, the root below its height, the object past its bound
+FAILURES = ("nonfinite", "body", "root_height", "object")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +41,7 @@ class ClipResult:
     duration_s: float
     frames: int
     mpjpe_local_mm: float = float("nan")  # root-relative (PHC's E_mpjpe); global drift left out
+    failure: str = ""  # which of FAILURES ended the clip; "" when it completed
 
 
 def joint_errors(sim_pos, ref_pos):
@@ -129,27 +134,30 @@ def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_su
     body_ids = np.array([m.body(b).id for b in names.BODY_NAMES])
     errs, local_errs, n_done = [], [], 0
     pts = None if object_points is None else np.asarray(object_points)
+    failure = ""
     for n in range(clip.num_frames - 1):
         d.ctrl[:] = act(n, d)
         mujoco.mj_step(m, d, nstep=n_substeps)
         dist = np.linalg.norm(d.xpos[body_ids][TRACKED] - kin.body_pos[n + 1, TRACKED], axis=-1)
         body_err = dist.max() if rule.body_reduce == "max" else dist.mean()
-        failed = not np.all(np.isfinite(dist)) or body_err > rule.max_body_error or \
-            d.xpos[body_ids[0], 2] < rule.min_root_height
+        o_err = 0.0
         if rule.max_object_error is not None:
             R_sim = d.xmat[obj[0]].reshape(3, 3)
             R_ref = np.asarray(rot.quat_to_mat(np.asarray(clip.object_quat[n + 1])))
             o_err = np.linalg.norm(pts @ R_sim.T + d.xpos[obj[0]] - (pts @ R_ref.T + clip.object_pos[n + 1]),
                                    axis=-1).mean()
-            failed = failed or not np.isfinite(o_err) or o_err > rule.max_object_error
-        if failed:
+        checks = (not (np.all(np.isfinite(dist)) and np.isfinite(o_err)), body_err > rule.max_body_error,
+                  d.xpos[body_ids[0], 2] < rule.min_root_height,
+                  rule.max_object_error is not None and o_err > rule.max_object_error)
+        if any(checks):
+            failure = FAILURES[checks.index(True)]
             break
         errs.append(dist.mean())
         local_errs.append(joint_errors(d.xpos[body_ids][TRACKED], kin.body_pos[n + 1, TRACKED])[1])
         n_done = n + 1
     ok = n_done == clip.num_frames - 1
     mm = (lambda e: 1000.0 * float(np.mean(e)) if e else float("nan"))
-    return ClipResult(clip.name, ok, mm(errs), n_done / clip.fps, clip.num_frames, mm(local_errs))
+    return ClipResult(clip.name, ok, mm(errs), n_done / clip.fps, clip.num_frames, mm(local_errs), failure)
 
 
 class _MjView(NamedTuple):
@@ -225,32 +233,38 @@ def evaluate_mjx(env, act, rule: SuccessRule = PHC_RULE, object_points=None) -> 
             p = body_state(e.mj_model.body_rootid, s.data, e.body_ids)[0]
             dist = jp.linalg.norm(p[tracked] - ref["body_pos"][tracked], axis=-1)
             body_err = dist.max() if rule.body_reduce == "max" else dist.mean()
-            bad = ~jp.all(jp.isfinite(dist)) | (body_err > rule.max_body_error) | (p[0, 2] < rule.min_root_height)
+            o_err, o_bad = jp.zeros(()), jp.zeros((), bool)
             if rule.max_object_error is not None:
                 oid = e.mj_model.body("object").id
                 sim = object_points_world(pts, s.data.xpos[oid], s.data.xquat[oid])
                 want = object_points_world(pts, ref["object_pos"], ref["object_quat"])
-                bad = bad | ~(jp.linalg.norm(sim - want, axis=-1).mean() <= rule.max_object_error)
+                o_err = jp.linalg.norm(sim - want, axis=-1).mean()
+                o_bad = o_err > rule.max_object_error
+            checks = jp.stack([~(jp.all(jp.isfinite(dist)) & jp.isfinite(o_err)), body_err > rule.max_body_error,
+                               p[0, 2] < rule.min_root_height, o_bad])
+            bad = checks.any()
             live = alive & ~bad & (n + 1 < lib.length[s.info["clip"]])
+            cause = jp.where(alive & bad, jp.argmax(checks) + 1, 0)  # 1 + index into FAILURES; 0: none now
             local = joint_errors(p[tracked], ref["body_pos"][tracked])[1]
-            return live, jp.where(live, dist.mean(), 0.0), jp.where(live, local, 0.0)
+            return live, jp.where(live, dist.mean(), 0.0), jp.where(live, local, 0.0), cause
 
         def body(carry, n):
-            s, alive, err, local, frames = carry
+            s, alive, err, local, frames, cause = carry
             s = jax.vmap(e.step)(s, jax.vmap(lambda st: act(e, st))(s))
-            live, d, d_local = jax.vmap(one, in_axes=(0, 0, None))(s, alive, n)
-            return (s, live, err + d, local + d_local, frames + live), None
+            live, d, d_local, c = jax.vmap(one, in_axes=(0, 0, None))(s, alive, n)
+            return (s, live, err + d, local + d_local, frames + live, jp.where(cause == 0, c, cause)), None
 
         z = jp.zeros(n_clips)
-        init = (s0, jp.ones(n_clips, bool), z, z, z)
-        (_, _, err, local, frames), _ = jax.lax.scan(body, init, jp.arange(horizon))
-        return err, local, frames
+        init = (s0, jp.ones(n_clips, bool), z, z, z, jp.zeros(n_clips, jp.int32))
+        (_, _, err, local, frames, cause), _ = jax.lax.scan(body, init, jp.arange(horizon))
+        return err, local, frames, cause
 
-    err, local, frames = (np.asarray(x) for x in run(lib))
+    err, local, frames, cause = (np.asarray(x) for x in run(lib))
     length = np.asarray(lib.length)
     mm = (lambda e, i: 1000.0 * float(e[i] / frames[i]) if frames[i] > 0 else float("nan"))
     return [ClipResult(lib.names[i] if lib.names else str(i), bool(frames[i] == length[i] - 1),
-                       mm(err, i), float(frames[i]) / lib.fps, int(length[i]), mm(local, i))
+                       mm(err, i), float(frames[i]) / lib.fps, int(length[i]), mm(local, i),
+                       FAILURES[cause[i] - 1] if cause[i] > 0 else "")
             for i in range(n_clips)]
 
 
@@ -292,7 +306,9 @@ def start_crops(clips: list[MotionClip], starts: int, min_remaining_s: float = 1
 
 
 def summarize(results: list[ClipResult]) -> dict:
+    """The headline figures of a set of clip results, with how many failed by each criterion."""
     return {"clips": len(results), "success_rate": float(np.mean([r.success for r in results])),
             "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in results])),
             "mpjpe_local_mm": float(np.nanmean([r.mpjpe_local_mm for r in results])),
-            "mean_duration_s": float(np.mean([r.duration_s for r in results]))}
+            "mean_duration_s": float(np.mean([r.duration_s for r in results])),
+            "failures": {f: n for f in FAILURES if (n := sum(r.failure == f for r in results))}}
