@@ -44,8 +44,32 @@ def test_hand_contact_distance_on_fitted_body(clips, ours, data_root):
     d = np.concatenate([hand_surface_distance(ours[n], c["body_contact"], c["object_pos"],
                                               c["object_quat"], mesh) for n, c in clips.items()])
     assert len(d) > 500
-    assert np.median(d) <= 0.015
-    assert (d < 0.03).mean() >= 0.65
+    # the hand bodies flagged in contact touch the mesh (0.6 mm median); read as hinge angles, the file's
+    # rotation vectors put them 7.2 mm away in the median and 29 % of them more than 3 cm away
+    assert np.median(d) <= 0.003
+    assert (d < 0.03).mean() >= 0.98
+
+
+def test_fitted_body_reproduces_the_files_body_positions(clips, ours):
+    """FK of the loaded hinge angles gives the file's stored body positions (columns 162:318) back."""
+    err = np.concatenate([np.linalg.norm(ours[n] - c["body_pos_stored"], axis=-1) for n, c in clips.items()])
+    assert err.max() < 1e-3  # float32 FK; the rotation vectors read as hinges miss by up to 0.69 m
+
+
+def test_rotvec_to_xyz_hinges_by_hand():
+    """A rotation of pi/2 about z is the hinge triple (0, 0, pi/2); a general rotation vector round-trips."""
+    from hoijax.body import rotations as rot
+    from hoijax.data.omomo import rotvec_to_xyz_hinges
+
+    rv = np.zeros((2, 153))
+    rv[0, 2] = np.pi / 2
+    rv[1, 3:6] = [0.7, -0.4, 1.1]
+    h = rotvec_to_xyz_hinges(rv)
+    np.testing.assert_allclose(h[0, :3], [0.0, 0.0, np.pi / 2], atol=1e-12)
+    q = np.asarray(rot.xyz_hinges_to_quat(h[1, 3:6]))
+    want = np.asarray(rot.axis_angle_to_quat(rv[1, 3:6]))
+    assert abs(abs(q @ want) - 1.0) < 1e-12  # the same rotation (q and -q alike)
+    assert np.abs(h[1, 3:6] - rv[1, 3:6]).max() > 0.05  # and not the rotation vector itself
 
 
 def test_loader_drops_placeholder_row_and_flags_bad_rows(data_root):

@@ -3,6 +3,13 @@
 Columns: 0:3 root pos, 3:7 root quat (x, y, z, w), 9:162 153 hinge angles, 162:318 body positions,
 318:321 object pos, 321:325 object quat (x, y, z, w), 330 object-contact flag, 331:383 per-body
 contact flags, 383:591 body quats. Quaternions are converted to w-first here, at the file boundary.
+
+The 153 "hinge" columns are not hinge angles: each joint's three are the rotation vector (exponential map)
+of its local rotation, the dof convention of IsaacGym humanoids (ASE's `_local_rotation_to_dof`, which
+InterMimic inherits). hoijax's joints are three hinges applied in sequence (R = Rx Ry Rz), so the loader
+turns each rotation vector into that hinge triple (`rotvec_to_xyz_hinges`). Read as hinge angles, they
+put the wrists 7-9 cm and the fingers 5-15 cm from the file's own body positions (columns 162:318) and so
+off the object they hold; converted, forward kinematics gives those positions back to float precision.
 `OMOMO_retarget_all` has a placeholder row 0 in every clip (root and object quaternions all zero): dropped.
 InterMimic also ships each clip as its own torch file (`sub2_largetable_000.pt`, the same (T, 591) tensor);
 its loader drops row 0 of the retargeted set (`startk=1`) and keeps it for the source set.
@@ -24,8 +31,20 @@ def _wxyz(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
 
 
+def rotvec_to_xyz_hinges(rotvec: np.ndarray) -> np.ndarray:
+    """(T, 153) per-joint rotation vectors -> the (T, 153) hinge angles of the same local rotations
+    (R = Rx Ry Rz per joint), each frame on the branch that continues the frame before."""
+    from hoijax.body import rotations as rot
+
+    T = rotvec.shape[0]
+    rv = np.asarray(rotvec, np.float64).reshape(T, -1, 3)
+    hinges = rot.mat_to_xyz_hinges(rot.quat_to_mat(rot.axis_angle_to_quat(rv)))
+    return rot.continuous_xyz_hinges(hinges, start=np.zeros_like(hinges[0])).reshape(T, -1)
+
+
 def parse_rows(name: str, rows: np.ndarray, drop_first: bool = True) -> dict[str, np.ndarray]:
-    """One clip's (T, 591) rows -> named arrays; checks every row kept (finite, unit quaternions)."""
+    """One clip's (T, 591) rows -> named arrays; checks every row kept (finite, unit quaternions).
+    `dof` are hoijax hinge angles; `dof_rotvec` the file's per-joint rotation vectors."""
     if rows.ndim != 2 or rows.shape[1] != 591:
         raise ValueError(f"clip {name}: expected (T, 591) rows, got {rows.shape}")
     if drop_first:
@@ -41,7 +60,8 @@ def parse_rows(name: str, rows: np.ndarray, drop_first: bool = True) -> dict[str
             raise ValueError(f"clip {name}: {label} quaternion not unit (|q|={n[off[0]]:.4f}) in row "
                              f"{int(off[0]) + drop_first}")
     return {
-        "root_pos": rows[:, 0:3], "root_quat": _wxyz(rows[:, 3:7]), "dof": rows[:, 9:162],
+        "root_pos": rows[:, 0:3], "root_quat": _wxyz(rows[:, 3:7]), "dof": rotvec_to_xyz_hinges(rows[:, 9:162]),
+        "dof_rotvec": rows[:, 9:162],
         "body_pos_stored": rows[:, 162:318].reshape(-1, 52, 3),
         "object_pos": rows[:, 318:321], "object_quat": _wxyz(rows[:, 321:325]),
         "object_contact": rows[:, 330] > 0.5, "body_contact": rows[:, 331:383] > 0.5,

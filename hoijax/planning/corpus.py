@@ -31,9 +31,11 @@ from hoijax.body.skeleton import fitted_skeleton, load_table
 from hoijax.data.clip import MotionClip, mirror
 from hoijax.planning import representation as rep
 
+# 5: OMOMO's dof columns read as per-joint rotation vectors and turned into hinge triples (data/omomo.py);
+#    4 was the close_loop trial of session 18 (docs/EXPERTS.md), never the default
 # 3: joints resampled as rotations (slerp), not as hinge angles
 # 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
-LOADER_VERSION = "3"
+LOADER_VERSION = "5"
 CACHE = Path(__file__).resolve().parents[2] / "data" / "cache" / "planner"
 CORPUS = CACHE / f"corpus_v{LOADER_VERSION}.npz"  # the default corpus file; a new loader version rebuilds it
 FPS = 30.0
