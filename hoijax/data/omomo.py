@@ -1,6 +1,6 @@
 """OMOMO clips in InterMimic's 591-column format (30 fps, Z-up).
 
-Columns: 0:3 root pos, 3:7 root quat (x, y, z, w), 9:162 153 hinge angles, 162:318 body positions,
+Columns: 0:3 root pos, 3:7 root quat (x, y, z, w), 9:162 153 dof (rotation vectors, below), 162:318 body positions,
 318:321 object pos, 321:325 object quat (x, y, z, w), 330 object-contact flag, 331:383 per-body
 contact flags, 383:591 body quats. Quaternions are converted to w-first here, at the file boundary.
 
