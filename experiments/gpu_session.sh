@@ -19,7 +19,7 @@
 # corpus clips (name parts). HOI_ARGS does the same for the HOI run.
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
-# RUNS (default "hoi_largetable expert_full"; the planner, issue 4, is done) picks the trainers; BENCH=1 runs the benchmarks
+# RUNS (default "hoi_largetable expert_full"; also hoi_smallbox, and planner) picks the trainers; BENCH=1 runs the benchmarks
 # before training, BENCH=env the env benchmark (VARIANTS, BATCHES, ENV_SECS each) while the experts set up.
 # A run resumes from .devcarry/resume/<run>/ (a `weights.*` checkpoint brought back by an
 # earlier session) when the device holds none of its own. Runs live in /tmp/hoijax_runs on the device
@@ -129,8 +129,12 @@ warp_physics() {  # MuJoCo Warp where its pieces were carried (session 29: full 
   [ -d /tmp/site/warp ] && echo "--physics warp"
 }
 
-hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that object (float16, with its value net)
-  [ -e "data/checkpoints/expert_hoi_$1/manifest.json" ] && echo "--init-from data/checkpoints/expert_hoi_$1"
+hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that object (float16, with its value net);
+  # an object without one starts from the largetable expert (same observation and action layout: the object enters
+  # through 256 surface points), its value net refitting for 50 updates while the policy waits
+  if [ -e "data/checkpoints/expert_hoi_$1/manifest.json" ]; then echo "--init-from data/checkpoints/expert_hoi_$1"
+  elif [ -e data/checkpoints/expert_hoi_largetable/manifest.json ]; then
+    echo "--init-from data/checkpoints/expert_hoi_largetable --refit-value --value-warmup 50"; fi
 }
 
 start() {
@@ -141,18 +145,23 @@ start() {
   # 81 updates on an H200, 53k env steps/s, docs/EXPERTS.md); a carried .devcarry/resume/expert_full resumes it.
   # Session 27 drew clips uniformly and the two DeepMimic runs (2 of 88 clips) lost ground: --balance-clips gives
   # each FULL_CLIPS part an equal share
-  # --refit-value: the shipped full-body value net learnt under the V(s') truncation bootstrap, which inflated it
-  # (session 30: V 234 where the DeepMimic jump ends, above the bound of 100; hoijax/train/ppo.py); the policy waits
-  # 100 updates while it refits to rl_games' V(s_t) rule (on the CPU, 224 updates of 64 envs brought the jump's last
-  # V 202 -> 146). Drop it once a shipped expert was trained under that rule.
+  # The shipped full-body value net was refit to rl_games' V(s_t) truncation rule in session 32 (--refit-value
+  # --value-warmup 100, then 823 updates under it; mean value 32 -> 30), so a new run trains policy and value at once
+  # (session 30's V(s') bootstrap had inflated it: V 234 where the DeepMimic jump ends, above the bound of 100)
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus .devcarry/planner/corpus.npz \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 3e-6 --kl-threshold 0.03 --action residual --failure-sampling 0.5 \
-    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips --refit-value --value-warmup 100 $(full_init) $(warp_physics) ${FULL_ARGS:-}
+    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips $(full_init) $(warp_physics) ${FULL_ARGS:-}
   # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
   # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
-  [[ " $RUNS " == *" hoi_largetable "* ]] && launch hoi_largetable python3 experiments/train_expert.py --expert hoi --object largetable \
-    --pack .devcarry/expert/hoi_largetable.npz --run-dir "$R/hoi_largetable" --envs 4096 --minutes 60 --ckpt-every 10 --lr 1e-6 --kl-threshold 0.2 --action residual --failure-sampling 0.5 \
-    $(hoi_init largetable) $(warp_physics) ${HOI_ARGS:-}
+  # RUNS names one HOI run per object as hoi_<object> (hoi_largetable, hoi_smallbox), its pack .devcarry/expert/hoi_<object>.npz
+  for run in $RUNS; do
+    [[ $run == hoi_* ]] || continue
+    local obj=${run#hoi_}
+    [ -e ".devcarry/expert/$run.npz" ] || { echo "$run: no .devcarry/expert/$run.npz carried (make gpu-carry builds it)"; continue; }
+    launch "$run" python3 experiments/train_expert.py --expert hoi --object "$obj" \
+      --pack ".devcarry/expert/$run.npz" --run-dir "$R/$run" --envs 4096 --minutes 60 --ckpt-every 10 --lr 1e-6 --kl-threshold 0.2 --action residual --failure-sampling 0.5 \
+      $(hoi_init "$obj") $(warp_physics) ${HOI_ARGS:-}
+  done
   # BENCH=env: the env benchmark runs while the experts build on the CPU (their first GPU update starts about
   # 270 s in), and the planner, which uses the card at once, starts after it. Beside a building expert a variant
   # needs more than 140 s (session 26: no row in 140 s each), hence 240
