@@ -27,6 +27,7 @@ from hoijax.data.procedural import (
     SQUAT_HEIGHT,
     SQUAT_LEAN,
     STAND_HEIGHT,
+    body_clearance,
     crouch_plan,
     object_geometry,
     procedural_prior,
@@ -96,6 +97,23 @@ def test_procedural_prior_crouches_for_the_box_and_stands_to_hold_it():
     assert abs(z[0] - STAND_HEIGHT) < 0.02  # starts standing
     assert z[20:30].max() < 0.5  # squats to reach the box's sides (grasp 16 cm above the floor)
     assert z[-1] > 0.85  # and stands up to hold it
+
+
+# known defects (docs/DATA.md): the overhead lift raises the table through the chest and head (-133 mm), and the
+# box's holding forearm lies inside the box (-51 mm); strict, so a fix shows up here
+_BODY_INSIDE = {"largetable_overhead", "smallbox"}
+
+
+@pytest.mark.parametrize("category", [
+    pytest.param(c, marks=pytest.mark.xfail(strict=True, reason="known defect: body inside the object"))
+    if c in _BODY_INSIDE else c for c in CATEGORIES])
+def test_procedural_prior_keeps_the_body_out_of_the_object(category):
+    """No non-hand body's collision geom more than 2 cm inside the object on any frame (the hands' own bound);
+    the table carry's first grip, 12 cm further back, put the hips 70 mm inside it."""
+    skel, obj, clip = _built(category, True)
+    clearance = body_clearance(clip, skel, object_geometry(clip.object_name, obj.extents))
+    assert clearance.shape == (clip.num_frames, len(names.BODY_NAMES) - 32)
+    assert clearance.min() > -0.02, (category, clearance.min())
 
 
 def _real(name):

@@ -26,6 +26,9 @@ held (mm):
     largetable_carry     0.07/0.14/0.14 sd -0.84 0.01/0.09 0.02    0.19/0.19/0.19 sd -0.40 0.01/0.09 0.02
     largetable_overhead  0.29/0.35/0.35 sd -0.82 0.02/0.10 0.03    0.40/0.40/0.40 sd -0.40 0.01/0.10 0.03
 
+The largetable_carry rows are of prior version 1 (grip 12 cm behind the top's centre); version 2 grips near the
+near corners and meets the same goals (tests/test_procedural.py), with no body inside the table (`body_clearance`).
+
 Pelvis height at the grasp (m): smallbox 0.42 (full squat, grasp 16 cm above the floor), table 0.52-0.54,
 clothes stand 0.86-0.94; while holding, 0.89-0.94. The clip takes about 5-8 s to build once the IK is
 compiled (about 40 s, once per process).
@@ -47,6 +50,9 @@ from hoijax.data import retarget
 from hoijax.data.clip import MotionClip, from_arrays
 from hoijax.data.ik import solve_pose_sequence
 
+# the priors' geometry; caches of built priors (planning/corpus.py) carry it. 2: the carry grips the table near
+# its near corners (body_clearance)
+PRIOR_VERSION = "2"
 CATEGORIES = ("smallbox", "clothesstand_left", "clothesstand_right", "largetable_carry", "largetable_overhead")
 
 
@@ -68,8 +74,10 @@ CATEGORY = {
                                   "a person lifts a clothes stand with the left hand"),
     "clothesstand_right": Category("clothesstand", "R", 1.15, 0.35,
                                    "a person lifts a clothes stand with the right hand"),
+    # the grip 4 cm from the table's near corners: further back the forearms lay along the top's side edge
+    # (at grasp_x -0.12 the hips met the table in the crouch, 67 mm deep, the forearm when held; body_clearance)
     "largetable_carry": Category("largetable", "LR", 1.0, 0.32, "a person carries a large table at hip height",
-                                 grasp_x=-0.12),
+                                 grasp_x=-0.24),
     "largetable_overhead": Category("largetable", "LR", 1.85, 0.10, "a person lifts a large table over the head",
                                     fingers="up"),
 }
@@ -288,6 +296,42 @@ def hand_clearance(skel: Skeleton, geom: ObjectGeometry, side: str, R: np.ndarra
     ids = [names.BODY_INDEX[b] for b in names.HAND_BODIES[side]]
     local = P[0, ids] - P[0, names.BODY_INDEX[f"{side}_Wrist"]]
     return float(geom.sdf(local @ R.T + t).min())
+
+
+def body_clearance(clip: MotionClip, skel: Skeleton, geom: ObjectGeometry, samples: int = 5) -> np.ndarray:
+    """(T, B) smallest signed distance (m, negative inside) of each non-hand body's collision geom (the shipped
+    skeleton table's capsules, boxes and spheres: `samples` axis points less the radius, a box's centre and
+    corners) to the object; B = the 20 body links of names.BODY_NAMES outside HAND_BODIES, in that order."""
+    from hoijax.body.skeleton import load_table
+    from hoijax.data.clip import kinematics
+
+    hands = set(names.HAND_BODIES["L"]) | set(names.HAND_BODIES["R"])
+    bodies = [i for i, b in enumerate(names.BODY_NAMES) if b not in hands]
+    geoms = load_table()["geoms"]
+    kin = kinematics(clip, skel.offsets)
+    pts, radius = [], []  # per body: (S, 3) local points and the radius they stand for
+    for i in bodies:
+        g = geoms[i]
+        if g["type"] == "capsule":
+            a, b = np.asarray(g["fromto"][:3]), np.asarray(g["fromto"][3:])
+            pts.append(a + np.linspace(0.0, 1.0, samples)[:, None] * (b - a))
+            radius.append(g["size"][0])
+        elif g["type"] == "box":
+            corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
+            pts.append(np.concatenate([np.asarray(g["pos"])[None], g["pos"] + corners * np.asarray(g["size"])]))
+            radius.append(0.0)
+        else:
+            pts.append(np.asarray(g["pos"], np.float64)[None])
+            radius.append(g["size"][0])
+    Rb = np.asarray(rot.quat_to_mat(jp.asarray(kin.body_quat[:, bodies])), np.float64)  # (T, B, 3, 3)
+    Ro = np.asarray(rot.quat_to_mat(jp.asarray(clip.object_quat)), np.float64)  # (T, 3, 3)
+    pos = np.asarray(clip.object_pos, np.float64)
+    out = np.zeros((clip.num_frames, len(bodies)))
+    for k, (p, r) in enumerate(zip(pts, radius, strict=True)):
+        world = np.einsum("tij,sj->tsi", Rb[:, k], p) + kin.body_pos[:, bodies[k], None]
+        local = np.einsum("tji,tsj->tsi", Ro, world - pos[:, None])  # object's own (mesh) frame
+        out[:, k] = geom.sdf((local - geom.c0) @ geom.R0.T).min(-1) - r
+    return out
 
 
 # ------------------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from hoijax.atomic import savez
 from hoijax.body.fk import forward_kinematics
 from hoijax.body.skeleton import fitted_skeleton, load_table
 from hoijax.data.clip import MotionClip, mirror
+from hoijax.data.procedural import PRIOR_VERSION
 from hoijax.planning import representation as rep
 
 # 5: OMOMO's dof columns read as per-joint rotation vectors and turned into hinge triples (data/omomo.py);
@@ -37,7 +38,8 @@ from hoijax.planning import representation as rep
 # 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
 LOADER_VERSION = "5"
 CACHE = Path(__file__).resolve().parents[2] / "data" / "cache" / "planner"
-CORPUS = CACHE / f"corpus_v{LOADER_VERSION}.npz"  # the default corpus file; a new loader version rebuilds it
+# the default corpus file; a new loader or prior version rebuilds it
+CORPUS = CACHE / f"corpus_v{LOADER_VERSION}_prior{PRIOR_VERSION}.npz"
 FPS = 30.0
 
 
@@ -140,7 +142,7 @@ def source_clips(root: Path | None = None, log=print) -> list[dict]:
     from hoijax.data.procedural import CATEGORIES, CATEGORY, procedural_prior
 
     for c in CATEGORIES:
-        todo.append((f"procedural:{c}", "procedural", lambda c=c: procedural_prior(
+        todo.append((f"procedural:{c}:v{PRIOR_VERSION}", "procedural", lambda c=c: procedural_prior(
             c, skel, load_object(CATEGORY[c].object_name, procedural=True).extents)))
 
     out = []
