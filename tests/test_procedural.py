@@ -99,9 +99,9 @@ def test_procedural_prior_crouches_for_the_box_and_stands_to_hold_it():
     assert z[-1] > 0.85  # and stands up to hold it
 
 
-# known defects (docs/DATA.md): the overhead lift raises the table through the chest and head (-133 mm), and the
-# box's holding forearm lies inside the box (-51 mm); strict, so a fix shows up here
-_BODY_INSIDE = {"largetable_overhead", "smallbox"}
+# known defect (docs/DATA.md): the overhead lift raises the table through the chest and head (-133 mm); strict,
+# so a fix shows up here
+_BODY_INSIDE = {"largetable_overhead"}
 
 
 @pytest.mark.parametrize("category", [
@@ -109,7 +109,8 @@ _BODY_INSIDE = {"largetable_overhead", "smallbox"}
     if c in _BODY_INSIDE else c for c in CATEGORIES])
 def test_procedural_prior_keeps_the_body_out_of_the_object(category):
     """No non-hand body's collision geom more than 2 cm inside the object on any frame (the hands' own bound);
-    the table carry's first grip, 12 cm further back, put the hips 70 mm inside it."""
+    the table carry's first grip, 12 cm further back, put the hips 67 mm inside it, the box's mid-face grip a
+    forearm 51 mm."""
     skel, obj, clip = _built(category, True)
     clearance = body_clearance(clip, skel, object_geometry(clip.object_name, obj.extents))
     assert clearance.shape == (clip.num_frames, len(names.BODY_NAMES) - 32)

@@ -26,8 +26,9 @@ held (mm):
     largetable_carry     0.07/0.14/0.14 sd -0.84 0.01/0.09 0.02    0.19/0.19/0.19 sd -0.40 0.01/0.09 0.02
     largetable_overhead  0.29/0.35/0.35 sd -0.82 0.02/0.10 0.03    0.40/0.40/0.40 sd -0.40 0.01/0.10 0.03
 
-The largetable_carry rows are of prior version 1 (grip 12 cm behind the top's centre); version 2 grips near the
-near corners and meets the same goals (tests/test_procedural.py), with no body inside the table (`body_clearance`).
+The largetable_carry and smallbox rows are of the first prior version (the table gripped 12 cm behind its top's
+centre, the box mid-face); versions 2 and 3 grip near the near edges and meet the same goals
+(tests/test_procedural.py), with no body more than 1 cm inside the object (`body_clearance`).
 
 Pelvis height at the grasp (m): smallbox 0.42 (full squat, grasp 16 cm above the floor), table 0.52-0.54,
 clothes stand 0.86-0.94; while holding, 0.89-0.94. The clip takes about 5-8 s to build once the IK is
@@ -51,8 +52,8 @@ from hoijax.data.clip import MotionClip, from_arrays
 from hoijax.data.ik import solve_pose_sequence
 
 # the priors' geometry; caches of built priors (planning/corpus.py) carry it. 2: the carry grips the table near
-# its near corners (body_clearance)
-PRIOR_VERSION = "2"
+# its near corners; 3: the box near its near edges (body_clearance)
+PRIOR_VERSION = "3"
 CATEGORIES = ("smallbox", "clothesstand_left", "clothesstand_right", "largetable_carry", "largetable_overhead")
 
 
@@ -68,8 +69,9 @@ class Category:
 
 
 CATEGORY = {
+    # the palms 5 cm from the box's near edges (grasp_x 0, mid-face, put the right forearm 51 mm inside it)
     "smallbox": Category("smallbox", "LR", 1.05, 0.38, "a person picks up a small box and holds it",
-                         fingers="forward_down"),
+                         fingers="forward_down", grasp_x=-0.14),
     "clothesstand_left": Category("clothesstand", "L", 1.15, 0.35,
                                   "a person lifts a clothes stand with the left hand"),
     "clothesstand_right": Category("clothesstand", "R", 1.15, 0.35,
