@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from hoijax.body import skeleton
 
@@ -38,3 +39,33 @@ def test_table_has_masses_and_geoms():
     doc = skeleton.load_table()
     assert len(doc["geoms"]) == 52 and len(doc["body_mass"]) == 52
     assert abs(sum(doc["body_mass"]) - 74.07) < 0.1
+
+
+def _mirror_mismatch(a: dict, b: dict) -> float:
+    """Worst coordinate gap (m) between left geom a and right geom b mirrored across y (capsule ends either
+    way round)."""
+    m = np.array([1.0, -1.0, 1.0])
+    if a["type"] == "capsule":
+        pa, pb = np.reshape(a["fromto"], (2, 3)), np.reshape(b["fromto"], (2, 3)) * m
+        return float(min(np.abs(pa - pb).max(), np.abs(pa - pb[::-1]).max()))
+    return float(np.abs(np.asarray(a["pos"]) - np.asarray(b["pos"]) * m).max())
+
+
+def test_mirror_mismatch_of_a_hand_made_pair():
+    cap = {"type": "capsule", "fromto": [0.0, 0.1, 0.0, 0.0, 0.3, 0.02]}
+    assert _mirror_mismatch(cap, {"type": "capsule", "fromto": [0.0, -0.3, 0.02, 0.0, -0.1, 0.0]}) == 0.0
+    assert abs(_mirror_mismatch({"type": "box", "pos": [0.05, 0.06, 0.0]},
+                                {"type": "box", "pos": [0.05, -0.01, 0.0]}) - 0.05) < 1e-12
+
+
+@pytest.mark.xfail(strict=True, reason="known defect (docs/HUMANOID.md): the fitted left forearm capsule sits "
+                   "89 mm and the left foot box 43 mm off the mirrored right ones")
+def test_collision_geoms_are_mirror_symmetric():
+    """Each left body's collision primitive is its right twin's mirror image within 1 cm (the reference XML's
+    are: worst 7.7 mm, the elbow)."""
+    from hoijax.body import names
+
+    g = skeleton.load_table()["geoms"]
+    worst = {n: _mirror_mismatch(g[i], g[names.BODY_INDEX["R_" + n[2:]]])
+             for i, n in enumerate(names.BODY_NAMES) if n.startswith("L_")}
+    assert max(worst.values()) < 0.01, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
