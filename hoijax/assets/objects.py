@@ -74,10 +74,30 @@ def _box(extents, center) -> trimesh.Trimesh:
     return b
 
 
+def box_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The minimum-volume oriented box over points: (R, centre, extents), R's rows its axes (object frame),
+    sorted by extent, longest last, and right-handed."""
+    T, ext = trimesh.bounds.oriented_bounds(np.asarray(points, np.float64))
+    R, centre = T[:3, :3], -T[:3, :3].T @ T[:3, 3]  # T maps object-frame points into the box's frame
+    order = np.argsort(ext)
+    R, ext = R[order], np.asarray(ext)[order]
+    if np.linalg.det(R) < 0:
+        R[0] = -R[0]
+    return R, centre, ext
+
+
+def oriented_box(points: np.ndarray) -> trimesh.Trimesh:
+    """The minimum-volume oriented box over points, as a mesh in their frame."""
+    R, centre, ext = box_axes(points)
+    b = trimesh.creation.box(extents=ext)
+    b.apply_transform(np.block([[R.T, centre[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]))
+    return b
+
+
 def procedural_parts(name: str) -> list[trimesh.Trimesh]:
     """Convex parts of a procedural object at the real object's dimensions (Z-up object frame)."""
     if name == "smallbox":
-        return [_box((0.38, 0.42, 0.23), (0, 0, 0))]
+        return [_box((0.237, 0.352, 0.146), (0, 0, 0))]  # the oriented box over its sample points
     if name == "largebox":
         return [_box((0.47, 0.46, 0.41), (0, 0, 0))]
     if name == "largetable":  # 0.56 x 0.56 top, 0.46 m tall, origin at the centre of its bounds
@@ -129,11 +149,12 @@ def load_object(name: str, root: Path | None = None, caps: HullCaps = HullCaps()
         pts = np.load(pts_path) if pts_path.exists() else _sample(mesh)
         return ObjectAsset(name, tuple(hulls), np.asarray(pts, np.float64), f"mesh:{mesh_path}", mesh)
     if not procedural and pts_path.exists():
-        # smallbox ships sample points but no mesh: an axis-aligned box over its points
+        # smallbox ships sample points but no mesh: the oriented box over them. Its faces lie oblique to the
+        # points' frame: the axis-aligned box over them (0.38 x 0.42 x 0.23 m, 3x the volume of 0.15 x 0.24 x
+        # 0.35) put the clips' fingers up to 10 cm inside it and its floor face 3 cm under the floor
         pts = np.load(pts_path).astype(np.float64)
-        lo, hi = pts.min(0), pts.max(0)
-        box = _box(hi - lo, 0.5 * (lo + hi))
-        return ObjectAsset(name, (np.asarray(box.vertices),), pts, f"box proxy of {pts_path}", box)
+        box = oriented_box(pts)
+        return ObjectAsset(name, (np.asarray(box.vertices),), pts, f"oriented box over {pts_path}", box)
     parts = procedural_parts(name)
     hulls = tuple(_hull(p, caps.max_vertices) for p in parts)
     mesh = trimesh.util.concatenate(parts)

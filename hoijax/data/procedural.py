@@ -52,8 +52,9 @@ from hoijax.data.clip import MotionClip, from_arrays
 from hoijax.data.ik import solve_pose_sequence
 
 # the priors' geometry; caches of built priors (planning/corpus.py) carry it. 2: the carry grips the table near
-# its near corners; 3: the box near its near edges (body_clearance)
-PRIOR_VERSION = "3"
+# its near corners; 3: the box near its near edges (body_clearance); 4: the box at its true size, 0.24 x 0.35 x
+# 0.15 m (the oriented box over its sample points; it was their axis-aligned box, 0.38 x 0.42 x 0.23)
+PRIOR_VERSION = "4"
 CATEGORIES = ("smallbox", "clothesstand_left", "clothesstand_right", "largetable_carry", "largetable_overhead")
 
 
@@ -69,9 +70,10 @@ class Category:
 
 
 CATEGORY = {
-    # the palms 5 cm from the box's near edges (grasp_x 0, mid-face, put the right forearm 51 mm inside it)
+    # the palms 5 cm from the box's near edges (prior version 3 on the 0.38 m deep axis-aligned box: grasp_x 0,
+    # mid-face, put the right forearm 51 mm inside it; -0.14 was 5 cm from its near edges)
     "smallbox": Category("smallbox", "LR", 1.05, 0.38, "a person picks up a small box and holds it",
-                         fingers="forward_down", grasp_x=-0.14),
+                         fingers="forward_down", grasp_x=-0.07),
     "clothesstand_left": Category("clothesstand", "L", 1.15, 0.35,
                                   "a person lifts a clothes stand with the left hand"),
     "clothesstand_right": Category("clothesstand", "R", 1.15, 0.35,
@@ -129,9 +131,14 @@ def _planes(vertices: np.ndarray) -> np.ndarray:
 
 def _upright_rotation(name: str, mesh: trimesh.Trimesh) -> np.ndarray:
     """Rotation taking the stored mesh upright (z up). OMOMO's table is stored y-up; the clothes stand's
-    pole lies tilted, so its axis is fitted (PCA on the pole's middle part, base end down)."""
+    pole lies tilted, so its axis is fitted (PCA on the pole's middle part, base end down); the small box lies
+    oblique in its frame: its shortest axis goes up (as it rests in the OMOMO clips), its longest across (y)."""
     if name == "largetable":
         return np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # y up -> z up
+    if name == "smallbox":
+        from hoijax.assets.objects import box_axes
+
+        return box_axes(mesh.vertices)[0][[1, 2, 0]]  # rows: the middle, longest, shortest axis
     if name != "clothesstand":
         return np.eye(3)
     pts, _ = trimesh.sample.sample_surface(mesh, 20000, seed=0)
