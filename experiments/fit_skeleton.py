@@ -44,9 +44,14 @@ def main() -> None:
         report[name] = {"mean_m": round(float(e.mean()), 5), "max_m": round(float(e.max()), 5)}
         print(f"{name:10s} rest-joint error vs reference: mean {e.mean()*100:.2f} cm, max {e.max()*100:.2f} cm")
     print("betas", np.round(fitted.betas, 3), "corrected bones:", len(fitted.corrected))
-    # mannequin joints for these betas vs our joints: move each part onto our joint
+    # mannequin joints for these betas vs our joints: a part relative to its mannequin joint is relative to our
+    # joint after adding (mannequin joint - our joint). Until session 33 this went in with the opposite sign,
+    # which put every primitive 2 x that gap off its bone (the left forearm 73 mm, docs/HUMANOID.md)
     shift = skeleton.mannequin_rest_joints(fitted.betas) - fitted.rest_positions
-    prims = geometry.fit_primitives(fitted.betas, shift=-shift, box_z=reference_box_z())
+    # the left and right parts sit unevenly on the fitted joints (up to 34 mm apart once mirrored): each pair
+    # takes the mean of the two
+    prims = geometry.mirror_average(geometry.fit_primitives(fitted.betas, shift=shift, box_z=reference_box_z(),
+                                                            offsets=np.asarray(fitted.offsets)))
     skeleton.save_table(fitted, {
         "fit_report": report,
         "geoms": prims,

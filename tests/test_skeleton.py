@@ -58,11 +58,10 @@ def test_mirror_mismatch_of_a_hand_made_pair():
                                 {"type": "box", "pos": [0.05, -0.01, 0.0]}) - 0.05) < 1e-12
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (docs/HUMANOID.md): the fitted left forearm capsule sits "
-                   "89 mm and the left foot box 43 mm off the mirrored right ones")
 def test_collision_geoms_are_mirror_symmetric():
     """Each left body's collision primitive is its right twin's mirror image within 1 cm (the reference XML's
-    are: worst 7.7 mm, the elbow)."""
+    are: worst 7.7 mm, the elbow). Until session 33 the left forearm capsule sat 89 mm and the left foot box
+    43 mm off the mirrored right ones (the parts were shifted the wrong way onto the joints)."""
     from hoijax.body import names
 
     g = skeleton.load_table()["geoms"]
