@@ -105,7 +105,7 @@ def test_bvh_soles_stay_on_the_floor(rel, body, data_root):
     kin, z = _foot_z(c, off, geoms)
     st = retarget.stance_frames(kin.body_pos, c.fps)
     within = lambda zz: float(np.mean(np.abs(zz[st]) <= 0.02))
-    assert z_raw.min() < -0.015  # the IK fit puts a sole corner through the floor
+    assert z_raw.min() < -0.01  # the IK fit puts a sole corner through the floor (geometry v1: 1.5 cm)
     assert z.min() >= -0.02 and z.min() >= -2e-3 and st.sum() >= 30
     assert abs(float(np.median(z[st]))) <= 0.02
     assert within(z) >= max(within(z_raw), 0.95)

@@ -53,8 +53,9 @@ from hoijax.data.ik import solve_pose_sequence
 
 # the priors' geometry; caches of built priors (planning/corpus.py) carry it. 2: the carry grips the table near
 # its near corners; 3: the box near its near edges (body_clearance); 4: the box at its true size, 0.24 x 0.35 x
-# 0.15 m (the oriented box over its sample points; it was their axis-aligned box, 0.38 x 0.42 x 0.23)
-PRIOR_VERSION = "4"
+# 0.15 m (the oriented box over its sample points; it was their axis-aligned box, 0.38 x 0.42 x 0.23); 5: the
+# box gripped 1.5 cm further back (geometry version 2's forearms)
+PRIOR_VERSION = "5"
 CATEGORIES = ("smallbox", "clothesstand_left", "clothesstand_right", "largetable_carry", "largetable_overhead")
 
 
@@ -70,10 +71,11 @@ class Category:
 
 
 CATEGORY = {
-    # the palms 5 cm from the box's near edges (prior version 3 on the 0.38 m deep axis-aligned box: grasp_x 0,
-    # mid-face, put the right forearm 51 mm inside it; -0.14 was 5 cm from its near edges)
+    # the palms 3.3 cm from the box's near edges: on geometry version 2 (docs/HUMANOID.md) both forearms went 21 mm
+    # into it at 5 cm (-0.07), 9 mm at -0.085 (version 1, the 0.38 m deep axis-aligned box: grasp_x 0, mid-face,
+    # put the right forearm 51 mm inside it)
     "smallbox": Category("smallbox", "LR", 1.05, 0.38, "a person picks up a small box and holds it",
-                         fingers="forward_down", grasp_x=-0.07),
+                         fingers="forward_down", grasp_x=-0.085),
     "clothesstand_left": Category("clothesstand", "L", 1.15, 0.35,
                                   "a person lifts a clothes stand with the left hand"),
     "clothesstand_right": Category("clothesstand", "R", 1.15, 0.35,
