@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 
 from hoijax.body import skeleton
 
