@@ -57,10 +57,10 @@ def test_smallbox_proxy_is_the_box_its_sample_points_lie_on(data_root):
 
 
 def test_box_axes_recover_a_rotated_box():
+    import trimesh
+
     from hoijax.assets.objects import box_axes
     from hoijax.body import rotations as rot
-
-    import trimesh
 
     ext = np.array([0.1, 0.2, 0.3])
     pts, _ = trimesh.sample.sample_surface(trimesh.creation.box(extents=ext), 3000, seed=0)
