@@ -27,7 +27,8 @@ held (mm):
     largetable_overhead  0.29/0.35/0.35 sd -0.82 0.02/0.10 0.03    0.40/0.40/0.40 sd -0.40 0.01/0.10 0.03
 
 The largetable_carry and smallbox rows are of the first prior version (the table gripped 12 cm behind its top's
-centre, the box mid-face); versions 2 and 3 grip near the near edges and meet the same goals
+centre, the box mid-face, and the box then 0.38 x 0.42 x 0.23 m, the axis-aligned box over its sample points);
+versions 2-4 grip near the near edges, version 4 the box at its true 0.24 x 0.35 x 0.15 m, and meet the same goals
 (tests/test_procedural.py), with no body more than 1 cm inside the object (`body_clearance`).
 
 Pelvis height at the grasp (m): smallbox 0.42 (full squat, grasp 16 cm above the floor), table 0.52-0.54,
