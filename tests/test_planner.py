@@ -1,6 +1,7 @@
 """The planner end to end on a tiny model: corpus -> training (resumable) -> export -> plan (eq. 1-3)."""
 
 import dataclasses
+import json
 import shutil
 
 import jax
@@ -42,6 +43,17 @@ def corpus_path(tmp_path_factory, prior_clip):
     clip, _, skel = prior_clip
     path = tmp_path_factory.mktemp("corpus") / "corpus.npz"
     return C.write_corpus(C.clip_entries(clip, "procedural", skel.offsets), path, log=lambda *_: None)
+
+
+def test_corpus_cache_keys_carry_the_body():
+    """A clip retargeted onto another body (skeleton or collision primitives) is another cache entry."""
+    from hoijax.body.skeleton import load_table
+
+    table = load_table()
+    moved = json.loads(json.dumps(table))
+    moved["geoms"][names.BODY_INDEX["L_Ankle"]]["pos"][0] += 0.01  # the left foot box 1 cm forward
+    assert C.body_key(table) == C.BODY_KEY != C.body_key(moved)
+    assert f"_body{C.BODY_KEY}" in C.CORPUS.name
 
 
 def test_corpus_entries_and_mirror_text(corpus_path):

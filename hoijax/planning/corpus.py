@@ -38,8 +38,17 @@ from hoijax.planning import representation as rep
 # 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
 LOADER_VERSION = "5"
 CACHE = Path(__file__).resolve().parents[2] / "data" / "cache" / "planner"
-# the default corpus file; a new loader or prior version rebuilds it
-CORPUS = CACHE / f"corpus_v{LOADER_VERSION}_prior{PRIOR_VERSION}.npz"
+
+
+def body_key(table: dict | None = None) -> str:
+    """A short hash of the body table (skeleton and collision primitives): retargeting reads both (the soles
+    put clips on the floor), so a cached clip of another body is stale."""
+    return hashlib.sha1(json.dumps(table or load_table(), sort_keys=True).encode()).hexdigest()[:8]
+
+
+BODY_KEY = body_key()
+# the default corpus file; a new loader, prior version or body rebuilds it
+CORPUS = CACHE / f"corpus_v{LOADER_VERSION}_prior{PRIOR_VERSION}_body{BODY_KEY}.npz"
 FPS = 30.0
 
 
@@ -92,7 +101,7 @@ def _clip_arrays(clip: MotionClip, offsets, bucket: int = 256) -> np.ndarray:
 
 
 def _cached(key: str, build) -> dict | None:
-    path = CACHE / "clips" / f"{hashlib.sha1((LOADER_VERSION + key).encode()).hexdigest()[:16]}.npz"
+    path = CACHE / "clips" / f"{hashlib.sha1((LOADER_VERSION + BODY_KEY + key).encode()).hexdigest()[:16]}.npz"
     if path.exists():
         with np.load(path) as z:
             return {k: z[k] for k in z.files}
