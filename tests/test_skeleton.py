@@ -67,3 +67,35 @@ def test_collision_geoms_are_mirror_symmetric():
     worst = {n: _mirror_mismatch(g[i], g[names.BODY_INDEX["R_" + n[2:]]])
              for i, n in enumerate(names.BODY_NAMES) if n.startswith("L_")}
     assert max(worst.values()) < 0.01, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+
+
+def test_fit_bone_capsule_by_hand():
+    """A 30 mm bone along +y; the part a 5 mm-radius cylinder of points along x (PCA would lay it across)."""
+    from hoijax.assets.geometry import fit_bone_capsule
+
+    t = np.linspace(-0.01, 0.01, 21)
+    ang = np.arange(8) * np.pi / 4
+    ring = np.stack([np.zeros(8), 0.005 * np.cos(ang), 0.005 * np.sin(ang)], 1)
+    v = (t[:, None, None] * np.array([1.0, 0, 0]) + ring[None]).reshape(-1, 3)
+    a, b, r = fit_bone_capsule(v, np.array([0.0, 0.03, 0.0]), child=True)
+    assert abs(r - 0.005) < 1e-3
+    np.testing.assert_allclose(a, [0, 0.6 * r, 0], atol=1e-9)  # 0.6 r past the joint
+    np.testing.assert_allclose(b, [0, 0.03 - 0.6 * r, 0], atol=1e-9)  # 0.6 r short of the child joint
+    a, b, r = fit_bone_capsule(v, np.array([0.0, 0.0, -0.02]), child=False)  # a tip: along the bone, own length
+    np.testing.assert_allclose(a, [0, 0, -0.6 * r], atol=1e-9)
+    assert abs(np.linalg.norm(b - a) - (np.percentile(t, 99) - np.percentile(t, 1) - 2 * r)) < 1e-3
+
+
+def test_mirror_average_by_hand():
+    from hoijax.assets.geometry import mirror_average
+    from hoijax.body import names
+
+    prims = [{"type": "sphere", "pos": [0.0, 0.0, 0.0], "size": [0.1]} for _ in names.BODY_NAMES]
+    li, ri = names.BODY_INDEX["L_Elbow"], names.BODY_INDEX["R_Elbow"]
+    prims[li] = {"type": "capsule", "fromto": [0.0, 0.1, 0.0, 0.0, 0.3, 0.0], "size": [0.04]}
+    prims[ri] = {"type": "capsule", "fromto": [0.0, -0.3, 0.02, 0.0, -0.1, 0.0], "size": [0.02]}  # ends reversed
+    out = mirror_average(prims)
+    np.testing.assert_allclose(out[li]["fromto"], [0.0, 0.1, 0.0, 0.0, 0.3, 0.01])
+    np.testing.assert_allclose(out[ri]["fromto"], [0.0, -0.1, 0.0, 0.0, -0.3, 0.01])
+    assert out[li]["size"] == out[ri]["size"] == [0.03]
+    assert out[0] == prims[0]  # a body without a twin is kept

@@ -2,8 +2,9 @@
 
 Shapes follow the reference humanoid's choice per body (boxes for feet and palms, a sphere for the
 head, capsules elsewhere); sizes come from the mannequin's hulls for the fitted betas:
-capsules by PCA of the hull vertices, boxes as the axis-aligned extent (body frames are
-world-aligned at rest, so a foot box's bottom face is the sole).
+capsules by PCA of the hull vertices (finger segments: along their bones, `fit_bone_capsule`), boxes as
+the axis-aligned extent (body frames are world-aligned at rest, so a foot box's bottom face is the sole;
+a toe box starts at its joint). `mirror_average` makes each left/right pair mirror images.
 """
 
 from __future__ import annotations
