@@ -99,17 +99,19 @@ gpu-wheels:
 	$(PY) experiments/slim_wheels.py .whl
 
 # MuJoCo Warp for the GPU (EnvConfig.impl = "warp"): warp-lang without its CPU compiler, examples and tests,
-# xz-packed (83 MB) and split in three pieces of 35 MB: a call carries at most 64 MiB, the tracked tree (31 MB) included.
-# Calls 1 and 2 carry .devcarry/warp_part1 and 2 (`gpu_session.sh warp-part`), call 3 on the same warm machine
-# warp_part3 with the wheels and data (docs/BENCHMARKS.md).
+# xz-packed (83 MB) and split in pieces of WARP_PIECE bytes: a call carries at most 64 MiB, the tracked tree included
+# (47 MiB since session 34 shipped a second HOI expert, hence 6 pieces of 14 MB). Each call carries one
+# .devcarry/warp_partN (`gpu_session.sh warp-part`) on the same warm machine; the wheels come in a call of their own
+# (docs/BENCHMARKS.md).
 WARP_VERSION = 1.18.0
+WARP_PIECE ?= 14000000
 gpu-warp:
 	rm -rf .devcarry/warp_build .devcarry/warp_part*
 	mkdir -p .devcarry/warp_build
 	$(PY) -m pip download --no-deps --only-binary=:all: --python-version 3.12 --platform manylinux_2_28_x86_64 \
 	  -d .devcarry/warp_build warp-lang==$(WARP_VERSION)
 	cd .devcarry/warp_build && unzip -q warp_lang-*.whl && rm -rf warp/examples warp/tests warp/bin/warp-clang.so \
-	  && tar cf - warp warp_lang-*.dist-info | xz -T0 -6 > warp_slim.tar.xz && split -b 35000000 warp_slim.tar.xz part. \
+	  && tar cf - warp warp_lang-*.dist-info | xz -T0 -6 > warp_slim.tar.xz && split -b $(WARP_PIECE) warp_slim.tar.xz part. \
 	  && sha256sum warp_slim.tar.xz > warp_slim.sha256
 	i=1; for f in .devcarry/warp_build/part.a*; do mkdir -p .devcarry/warp_part$$i; mv $$f .devcarry/warp_part$$i/; \
 	  cp .devcarry/warp_build/warp_slim.sha256 .devcarry/warp_part$$i/; i=$$((i + 1)); done

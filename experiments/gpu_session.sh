@@ -26,8 +26,9 @@
 # (outside the synced tree). Packing takes a consistent snapshot of each run's newest `weights` checkpoint
 # (its index and the shards that index names); the planner comes back as its exported float16 EMA
 # checkpoint (7 MB; with PLANNER_WEIGHTS=1 also its 28 MB resumable weights). Everything packed goes to
-# $OUT as tar pieces of 15 MiB (a call returns at most 8 files of 16 MiB): `cat weights.tar.* | tar x`
-# unpacks them.
+# $OUT as tar pieces of 15 MiB (a call returns at most 8 files of 16 MiB and about 64 MB in all: an HOI run's
+# weights are 35 MB, so two HOI runs need two calls; `pack` keeps to PACK_MAX_MB and names what it left):
+# `cat weights.tar.* | tar x` unpacks them.
 set -u
 R=${HOIJAX_RUNS:-/tmp/hoijax_runs}
 T0=$(date +%s)
@@ -89,6 +90,15 @@ pack() {  # RUN...: newest weights of each into $OUT/weights.tar.*, logs into $O
       names="$names $run"
     fi
   done
+  # a call brings back at most ~64 MB in all (session 34: three runs' 75 MB lost the last piece, so the third run came
+  # back truncated): runs are packed in the order given while they fit PACK_MAX_MB; the rest wait for the next call
+  local kept="" total=0 size
+  for n in $names; do
+    size=$(( $(du -sb "$R/snap/$n" | cut -f1) / 1048576 + 1 ))
+    if [ $(( total + size )) -le "${PACK_MAX_MB:-60}" ]; then kept="$kept $n"; total=$(( total + size ))
+    else echo "$n: not packed ($size MiB more than PACK_MAX_MB=${PACK_MAX_MB:-60} leaves; name it first in the next call)"; fi
+  done
+  names=$kept
   rm -f "$OUT"/weights.tar.*
   [ -n "$names" ] && tar cf - -C "$R/snap" $names | split -b 15M - "$OUT/weights.tar."
   ls -la "$OUT"
