@@ -8,7 +8,8 @@
 #
 #   bash experiments/gpu_session.sh bench [ENV_SECS PLAN_SECS]  # the benchmarks alone; ENV_SECS per variant
 #   [VARIANTS=... BATCHES=... PRECISIONS=... IMPLS=...] bash experiments/gpu_session.sh bench-env SECS  # env benchmark
-#   bash experiments/gpu_session.sh warp-part              # keep the carried piece of MuJoCo Warp (make gpu-warp)
+#   bash experiments/gpu_session.sh warp-part              # keep the carried piece of MuJoCo Warp (make gpu-warp):
+#                                                          # one call per .devcarry/warp_partN, then one with .whl
 #   [RUNS=...] bash experiments/gpu_session.sh start SECS  # install, launch trainers, pack at SECS
 #   [RUNS=...] bash experiments/gpu_session.sh all SECS    # start, then stop + pack everything at SECS
 #   bash experiments/gpu_session.sh wait SECS              # keep the machine busy SECS, progress, pack
