@@ -84,7 +84,22 @@ def test_plantarflexed_foot_bends_the_toe_only(body):
     legs = LEG["L"] + LEG["R"]
     np.testing.assert_array_equal(np.asarray(out.dof)[:, legs], np.asarray(c.dof)[:, legs])
     changed = np.nonzero(np.asarray(out.dof) != np.asarray(c.dof))
-    assert set(zip(*changed, strict=True)) == {(1, TOE_Y["L"])}
+    assert set(zip(*changed, strict=True)) <= {(0, TOE_Y["L"]), (1, TOE_Y["L"])}
+    # frame 0 needed nothing: its toe only ramps in, TOE_STEP short of frame 1's bend
+    assert float(out.dof[0, TOE_Y["L"]]) == pytest.approx(min(0.0, toe + retarget.TOE_STEP), abs=np.deg2rad(0.5))
+
+
+def test_toe_choice_stays_on_one_branch():
+    """Hand-computed Viterbi case: frames 1-2 need a toe bend, either branch (-1 or +1 rad) clears the floor
+    and each frame prefers another by 1-2 mm. Alone per frame the choice flips -1 -> +1; charged 0.02 m per rad
+    of edit change (beyond 20 deg a frame) it holds -1 (cost 1 mm + 2 x 0.02 x (1 - 0.349) = 27 mm, against
+    2 mm + 2 x 13 mm for +1 and 59 mm for the flip)."""
+    edit = np.broadcast_to([0.0, -1.0, 1.0], (4, 3))  # candidate 0 keeps the source's toe
+    cost = np.array([[0, 0.1, 0.1], [0.05, 0, 0.002], [0.05, 0.001, 0], [0, 0.1, 0.1]])
+    np.testing.assert_array_equal(retarget._smooth_toe_choice(cost, edit, 0.0, 0.0), [0, 1, 2, 0])
+    np.testing.assert_array_equal(retarget._smooth_toe_choice(cost, edit, 0.02, np.deg2rad(20)), [0, 1, 1, 0])
+    # at 1 m per rad the bend (2 m in and out) costs 20x the lift it saves (0.1 m): the leg lifts instead
+    np.testing.assert_array_equal(retarget._smooth_toe_choice(cost, edit, 1.0, 0.0), [0, 0, 0, 0])
 
 
 def test_deepmimic_run_soles_stay_on_the_floor(body, data_root):

@@ -109,11 +109,7 @@ def test_deepmimic_run_chains_without_a_jump_at_its_seams(body, data_root):
     assert closed[24] < 0.45 and closed[48] < 0.45 and closed.max() < 0.6  # the rest is the source's own
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param("crawl", marks=pytest.mark.xfail(
-        strict=True, reason="geometry v2 (docs/HUMANOID.md): floor_feet swings the right toe between -55 and +60 "
-                            "deg at frames 38 and 44")),
-    "roll"])
+@pytest.mark.parametrize("name", ["crawl", "roll"])
 def test_deepmimic_knees_past_90_degrees_keep_one_hinge_branch(name, body, data_root):
     # both bend knees and hips past 90 deg; before hinge continuity they had 4 and 9 frames of such jumps
     off, geoms = body

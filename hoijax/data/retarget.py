@@ -164,6 +164,12 @@ def ground_align(clip, offsets, table_geoms):
 
 #: Largest toe (metatarsophalangeal) bend floor_feet uses, deg; human passive dorsiflexion is about 60-70.
 TOE_BEND_DEG = 60.0
+#: What floor_feet charges (m of leg lift) per radian that its toe edit changes between frames beyond TOE_STEP:
+#: a flip between the two toe branches (2 rad) costs 3.3 cm, so a clip holds one branch (the DeepMimic crawl swung
+#: from -55 to +60 deg in one frame and to -60 six frames later when each frame chose alone).
+TOE_RATE = 0.02
+#: Change per frame (rad) of the toe edit that floor_feet charges nothing for (20 deg).
+TOE_STEP = np.deg2rad(20.0)
 #: A slow foot floating up to this height (m) is lowered onto the floor by floor_feet; none from twice it.
 FLOAT_DROP = 0.05
 #: A foot floating less than this (m) is left as it is (the lowering ramps in up to twice it).
@@ -206,18 +212,21 @@ def _corner_z(p: np.ndarray, R: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def floor_feet(clip: MotionClip, offsets, table_geoms, toe_bend_deg: float = TOE_BEND_DEG,
-               step_deg: float = 0.5, float_drop: float = FLOAT_DROP, speed: float = 0.3) -> MotionClip:
+               step_deg: float = 0.5, float_drop: float = FLOAT_DROP, speed: float = 0.3,
+               toe_rate: float = TOE_RATE) -> MotionClip:
     """Soles onto the floor: per frame and foot, lift a sunk foot (toe bend, then leg), lower a slow floating one.
 
     Sunk (a sole corner below z = 0): the toe's y hinge (lateral axis) takes the angle within
-    +-toe_bend_deg (and its joint range) that needs the least leg lift, the leg lifts the rest. Floating
+    +-toe_bend_deg (and its joint range) that needs the least leg lift, the leg lifts the rest; the angles are
+    chosen over the whole clip at once, a change of the toe edit between frames charged toe_rate m per rad
+    beyond TOE_STEP (`_smooth_toe_choice`), so the toe neither flips between branches nor snaps in. Floating
     at height z (lowest corner) while the foot's slower body (ankle/toe) moves below `speed` m/s, i.e. a
     stance foot: the leg lowers it by z, tapered to nothing from float_drop to 2 float_drop (jump apexes
     stay in the air), from speed to 1.5 speed (swing feet) and below FLOAT_TOL, so the edit is continuous
     in time; float_drop=0 only lifts. Either move is the same vertical two-bone IK with the foot's world
     orientation kept: the knee turns about its hinge axis to the new hip-ankle distance (bounded by the
     leg's reach), the hip swings the leg onto the target. Root, other joints and frames that need nothing
-    stay as they are.
+    stay as they are, but for the toe's ramp into and out of a bend of more than TOE_STEP per frame.
     """
     from hoijax.data.clip import kinematics
 
@@ -242,7 +251,7 @@ def floor_feet(clip: MotionClip, offsets, table_geoms, toe_bend_deg: float = TOE
         Gt = G[:, a, None] @ Rx[:, None] @ _axis_rot(ey, cand) @ Rz[:, None]  # (T, N, 3, 3)
         low = np.minimum(_corner_z(P[:, a], G[:, a], soles[a])[:, None], _corner_z(P[:, t, None], Gt, soles[t]))
         lift = np.maximum(0.0, -low)
-        best = np.argmin(lift + 1e-3 * np.abs(cand - toe[:, 1:2]), 1)  # 1 mm of lift ~ 1 rad of toe
+        best = _smooth_toe_choice(lift + 1e-3 * np.abs(cand - toe[:, 1:2]), cand - toe[:, 1:2], toe_rate, TOE_STEP)
         new[:, jt + 1] = cand[np.arange(T), best]
         z = low[np.arange(T), best]  # lowest corner with the chosen toe (the current one unless sunk)
         dz = np.where(z < 0, -z, -z * _float_weight(z, np.minimum(v[:, a], v[:, t]), float_drop, speed))
@@ -252,6 +261,30 @@ def floor_feet(clip: MotionClip, offsets, table_geoms, toe_bend_deg: float = TOE
             for j, ang in zip((jh, jk, ja), moved, strict=True):
                 new[f, j:j + 3] = _wrap_into_range(ang, names.JOINT_BODIES[j // 3])
     return clip.replace(dof=new.astype(np.float32))
+
+
+def _smooth_toe_choice(cost: np.ndarray, edit: np.ndarray, rate: float, free: float) -> np.ndarray:
+    """Per frame the candidate (T,) minimising sum_t cost[t, i_t] + rate max(0, |edit[t, i_t] - edit[t-1, i_(t-1)]| - free).
+
+    cost (T, N) is each toe candidate's leg lift (m) plus its tie-break; edit (T, N) is how far it turns the
+    source's toe (rad). A change of the edit between frames beyond `free` rad is charged (m per rad), so where
+    two branches lift alike (a toe bent either way clears the floor) the choice stays on one instead of
+    flipping between them, and a large bend ramps in over a few frames; the source's own toe motion costs
+    nothing. Viterbi over the frames, O(T N^2).
+    """
+    T, N = cost.shape
+    acc = cost[0].copy()
+    back = np.zeros((T, N), np.int32)
+    for t in range(1, T):
+        jump = np.abs(edit[t][:, None] - edit[t - 1][None, :])  # (to i, from j)
+        step = acc[None, :] + rate * np.maximum(0.0, jump - free)
+        back[t] = np.argmin(step, 1)
+        acc = step[np.arange(N), back[t]] + cost[t]
+    path = np.empty(T, np.int64)
+    path[-1] = int(np.argmin(acc))
+    for t in range(T - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
 
 
 def _wrap_into_range(ang: np.ndarray, body: str) -> np.ndarray:
