@@ -264,7 +264,7 @@ def floor_feet(clip: MotionClip, offsets, table_geoms, toe_bend_deg: float = TOE
 
 
 def _smooth_toe_choice(cost: np.ndarray, edit: np.ndarray, rate: float, free: float) -> np.ndarray:
-    """Per frame the candidate (T,) minimising sum_t cost[t, i_t] + rate max(0, |edit[t, i_t] - edit[t-1, i_(t-1)]| - free).
+    """Candidates i_t (T,) minimising sum_t cost[t, i_t] + rate max(0, |edit[t, i_t] - edit[t-1, i_t-1]| - free).
 
     cost (T, N) is each toe candidate's leg lift (m) plus its tie-break; edit (T, N) is how far it turns the
     source's toe (rad). A change of the edit between frames beyond `free` rad is charged (m per rad), so where
