@@ -83,3 +83,17 @@ def test_halt_stops_a_trainer_and_clears_its_stop_file(tmp_path):
     assert "halted: planner" in r.stdout
     assert trainer.poll() == 0 and (run / "saved").read_text() == "step 9"  # returned after it saved + exited
     assert not (run / "STOP").exists()
+
+
+def test_pack_keeps_within_what_a_call_returns(tmp_path):
+    """Runs are packed in the order given while their snapshots fit PACK_MAX_MB; the rest are named, not cut off
+    (session 34: three runs' 75 MB lost the last piece of the third)."""
+    for name in ("hoi_a", "hoi_b", "expert_full"):
+        run = tmp_path / "runs" / name
+        run.mkdir(parents=True)
+        (run / "weights.g1-0.msgpack").write_bytes(os.urandom(1_500_000))  # 1.4 MiB: counted as 2
+        (run / "weights.index.json").write_text('{"shards": ["weights.g1-0.msgpack"], "generation": 1, "meta": {}}')
+    r = _pack(tmp_path, RUNS="hoi_a hoi_b expert_full", PACK_MAX_MB="4")
+    assert r.returncode == 0, r.stderr
+    assert {n.split("/")[0] for n in _unpacked(tmp_path)} == {"hoi_a", "hoi_b"}
+    assert "expert_full: not packed" in r.stdout
