@@ -2,6 +2,10 @@
 
     # on this machine: build the corpus and a training pack with its sentence embeddings
     python experiments/train_planner.py pack --out .devcarry/planner/corpus.npz
+    # the full-body expert's clips alone (gpu_session.sh FULL_CORPUS: 5.9 MiB where the whole pack is 17 MiB)
+    python experiments/train_planner.py pack --corpus .devcarry/planner/corpus.npz \
+        --out .devcarry/planner_full/corpus.npz \
+        --clips deepmimic_run,deepmimic_jump,kick,dance,jump,dataset-1_run,largetable
     # anywhere (GPU: JAX_PLATFORMS=cuda), resumable: run again with the same --run-dir to continue
     python experiments/train_planner.py train --corpus .devcarry/planner/corpus.npz --run-dir runs/planner \
         --minutes 8 --steps 200000
@@ -29,7 +33,23 @@ def _card() -> str:
         return f"cpu ({os.cpu_count()} cores)"
 
 
-def pack(out: Path, corpus: Path | None) -> None:
+def keep_clips(d: dict, parts: list[str]) -> dict:
+    """The corpus arrays `d` cut to the clips whose names contain one of `parts`, texts renumbered."""
+    keep = [i for i, n in enumerate(map(str, d["names"])) if any(p in n for p in parts)]
+    if not keep:
+        raise ValueError(f"no corpus clip name contains any of {parts}")
+    lens = d["clip_len"][keep]
+    texts = sorted(set(d["text_id"][keep].tolist()))
+    out = {k: v for k, v in d.items() if k != "text_emb"}
+    frames = [d["feats"][d["clip_start"][i]:d["clip_start"][i] + d["clip_len"][i]] for i in keep]
+    out.update(feats=np.concatenate(frames),
+               clip_start=np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(d["clip_start"].dtype), clip_len=lens,
+               text_id=np.searchsorted(texts, d["text_id"][keep]).astype(d["text_id"].dtype),
+               texts=d["texts"][texts], names=d["names"][keep], source=d["source"][keep])
+    return out
+
+
+def pack(out: Path, corpus: Path | None, clips: list[str] | None = None) -> None:
     from hoijax.atomic import savez
     from hoijax.planning.corpus import CORPUS, build_corpus
     from hoijax.planning.text import EmbeddingCache, load_text_encoder
@@ -39,6 +59,8 @@ def pack(out: Path, corpus: Path | None) -> None:
         build_corpus(path)
     with np.load(path) as z:
         d = {k: z[k] for k in z.files}
+    if clips:
+        d = keep_clips(d, clips)
     d["text_emb"] = EmbeddingCache(load_text_encoder())(list(map(str, d["texts"]))).astype(np.float32)
     d["feats"] = d["feats"].astype(np.float16)  # halves the pack (GPU carry limit); load_corpus casts back
     savez(out, **d)
@@ -52,7 +74,10 @@ def main(argv=None) -> int:
     sub = p.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("pack")
     a.add_argument("--out", type=Path, required=True)
-    a.add_argument("--corpus", type=Path, default=None)
+    a.add_argument("--corpus", type=Path, default=None, help="a corpus or pack to read (default: built)")
+    a.add_argument("--clips", default=None,
+                   help="comma-separated name parts: pack only the clips whose names contain one (e.g. the "
+                        "full-body run's FULL_CLIPS, for gpu_session.sh's FULL_CORPUS)")
     t = sub.add_parser("train")
     t.add_argument("--corpus", type=Path, required=True)
     t.add_argument("--run-dir", type=Path, required=True)
@@ -75,7 +100,7 @@ def main(argv=None) -> int:
     e.add_argument("--card", default=None)
     args = p.parse_args(argv)
     if args.cmd == "pack":
-        pack(args.out, args.corpus)
+        pack(args.out, args.corpus, args.clips.split(",") if args.clips else None)
         return 0
     import dataclasses
 

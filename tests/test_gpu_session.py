@@ -92,7 +92,8 @@ def test_pack_keeps_within_what_a_call_returns(tmp_path):
         run = tmp_path / "runs" / name
         run.mkdir(parents=True)
         (run / "weights.g1-0.msgpack").write_bytes(os.urandom(1_500_000))  # 1.4 MiB: counted as 2
-        (run / "weights.index.json").write_text('{"shards": ["weights.g1-0.msgpack"], "generation": 1, "meta": {}}')
+        index = '{"shards": ["weights.g1-0.msgpack"], "generation": 1, "meta": {}}'
+        (run / "weights.index.json").write_text(index)
     r = _pack(tmp_path, RUNS="hoi_a hoi_b expert_full", PACK_MAX_MB="4")
     assert r.returncode == 0, r.stderr
     assert {n.split("/")[0] for n in _unpacked(tmp_path)} == {"hoi_a", "hoi_b"}
