@@ -159,8 +159,9 @@ start() {
   # The shipped full-body value net was refit to rl_games' V(s_t) truncation rule in session 32 (--refit-value
   # --value-warmup 100, then 823 updates under it; mean value 32 -> 30), so a new run trains policy and value at once
   # (session 30's V(s') bootstrap had inflated it: V 234 where the DeepMimic jump ends, above the bound of 100)
-  # FULL_CORPUS: a smaller corpus of the full-body run's clips alone (session 33: 4.5 MB, 98 of 378 clips, where
-  # the wheels, the whole corpus and the tree passed the 64 MiB carry in one call)
+  # FULL_CORPUS: a smaller corpus of the full-body run's clips alone (98 of 378 clips, 5.9 MiB against 17; `make
+  # gpu-carry` builds it as .devcarry/planner_full/corpus.npz): the whole corpus, the packs and the tree pass the
+  # 64 MiB carry of the `start` call
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus "${FULL_CORPUS:-.devcarry/planner/corpus.npz}" \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 3e-6 --kl-threshold 0.03 --action residual --failure-sampling 0.5 \
     --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips $(full_init) $(warp_physics) ${FULL_ARGS:-}
