@@ -99,22 +99,30 @@ def test_procedural_prior_crouches_for_the_box_and_stands_to_hold_it():
     assert z[-1] > 0.85  # and stands up to hold it
 
 
-# known defect (docs/DATA.md): the overhead lift raises the table through the chest and head (-133 mm); strict,
-# so a fix shows up here
-_BODY_INSIDE = {"largetable_overhead"}
-
-
-@pytest.mark.parametrize("category", [
-    pytest.param(c, marks=pytest.mark.xfail(strict=True, reason="known defect: body inside the object"))
-    if c in _BODY_INSIDE else c for c in CATEGORIES])
+@pytest.mark.parametrize("category", CATEGORIES)
 def test_procedural_prior_keeps_the_body_out_of_the_object(category):
     """No non-hand body's collision geom more than 2 cm inside the object on any frame (the hands' own bound);
     the table carry's first grip, 12 cm further back, put the hips 67 mm inside it, the box's mid-face grip a
-    forearm 51 mm."""
+    forearm 51 mm, the upright overhead lift the chest and head 133-150 mm (prior version 5)."""
     skel, obj, clip = _built(category, True)
     clearance = body_clearance(clip, skel, object_geometry(clip.object_name, obj.extents))
     assert clearance.shape == (clip.num_frames, len(names.BODY_NAMES) - 32)
     assert clearance.min() > -0.02, (category, clearance.min())
+
+
+def test_overhead_prior_turns_the_table_upside_down_over_the_head():
+    """As in OMOMO's overhead clips (sub2_largetable_016: up axis -0.97, 0.03 m from the pelvis, 2.0 m high):
+    the table ends upside down, centred over the standing body, its top above the head."""
+    skel, obj, clip = _built("largetable_overhead", True)
+    R = np.asarray(rot.quat_to_mat(jp.asarray(clip.object_quat)), np.float64)
+    up = np.einsum("ij,j->i", R[-1] @ R[0].T, [0.0, 0, 1])  # the table's frame-0 up axis at the end
+    assert up[2] < -0.99
+    pos, root = np.asarray(clip.object_pos)[-1], np.asarray(clip.root_pos)[-1]
+    assert np.linalg.norm(pos[:2] - root[:2]) < 0.1 and abs(root[2] - STAND_HEIGHT) < 0.02
+    head = kinematics(clip, skel.offsets).body_pos[-1, names.BODY_INDEX["Head"]]
+    verts = H.object_points_world(np.asarray(obj.render_mesh.vertices), np.asarray(clip.object_pos)[-1:],
+                                  np.asarray(clip.object_quat)[-1:])[0]
+    assert verts[:, 2].min() > head[2] + 0.1  # the top's underside clears the head's centre by 10 cm
 
 
 def _real(name):

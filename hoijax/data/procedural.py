@@ -55,8 +55,9 @@ from hoijax.data.ik import solve_pose_sequence
 # the priors' geometry; caches of built priors (planning/corpus.py) carry it. 2: the carry grips the table near
 # its near corners; 3: the box near its near edges (body_clearance); 4: the box at its true size, 0.24 x 0.35 x
 # 0.15 m (the oriented box over its sample points; it was their axis-aligned box, 0.38 x 0.42 x 0.23); 5: the
-# box gripped 1.5 cm further back (geometry version 2's forearms)
-PRIOR_VERSION = "5"
+# box gripped 1.5 cm further back (geometry version 2's forearms); 6: the overhead lift turns the table upside down
+# (OMOMO's overhead clips), gripped 0.5 m in front
+PRIOR_VERSION = "6"
 CATEGORIES = ("smallbox", "clothesstand_left", "clothesstand_right", "largetable_carry", "largetable_overhead")
 
 
@@ -69,6 +70,8 @@ class Category:
     text: str
     fingers: str = "forward"  # finger direction on a flat grasp face: "forward" (+x), "up" (+z) or "forward_down"
     grasp_x: float = 0.0  # m, the two-hand grasp points' offset along the object's x (negative: toward the body)
+    rest_forward: float | None = None  # m, the grasp centre in front of the pelvis at rest (None: hold_forward)
+    flip_deg: float = 0.0  # the lift turns the object this far about the grasp line, its top toward the body
 
 
 CATEGORY = {
@@ -85,8 +88,11 @@ CATEGORY = {
     # (at grasp_x -0.12 the hips met the table in the crouch, 67 mm deep, the forearm when held; body_clearance)
     "largetable_carry": Category("largetable", "LR", 1.0, 0.32, "a person carries a large table at hip height",
                                  grasp_x=-0.24),
-    "largetable_overhead": Category("largetable", "LR", 1.85, 0.10, "a person lifts a large table over the head",
-                                    fingers="up"),
+    # as in OMOMO's overhead clips (sub2_largetable_007/008/016-018): the side edges gripped 0.5 m in front of the
+    # pelvis, the table turned upside down over the lift (its top toward the body), held centred over the head;
+    # upright, it rose through the chest and head (-133 mm, docs/DATA.md)
+    "largetable_overhead": Category("largetable", "LR", 1.85, 0.08, "a person lifts a large table over the head",
+                                    fingers="forward_down", grasp_x=-0.07, rest_forward=0.5, flip_deg=180.0),
 }
 
 PALM_GAP = 0.020  # m: the palm's contact plane lies this far below the wrist origin (wrist frame -z)
@@ -355,6 +361,13 @@ def _smooth(a):
     return a * a * (3 - 2 * a)
 
 
+def _y_rot(a) -> np.ndarray:
+    """Rotations (..., 3, 3) by angles a about +y."""
+    a = np.asarray(a, np.float64)
+    c, s, z, o = np.cos(a), np.sin(a), np.zeros_like(a), np.ones_like(a)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+
+
 def _mat_to_quat(R) -> np.ndarray:
     return np.asarray(rot.mat_to_quat(np.asarray(R, np.float32)), np.float64)
 
@@ -422,8 +435,11 @@ def crouch_plan(skel: Skeleton, wrists: dict[str, np.ndarray], active: np.ndarra
         arm = np.linalg.norm(el - rest[names.BODY_INDEX[f"{s}_Shoulder"]]) + np.linalg.norm(wr - el)
         shoulder = pelvis + np.stack([np.sin(lean) * sh[2] + np.cos(lean) * sh[0], np.full_like(c, sh[1]),
                                       np.cos(lean) * sh[2] - np.sin(lean) * sh[0]], -1)  # (C, 3)
-        ok = np.linalg.norm(shoulder[None] - target[:, None], axis=-1) <= REACH * arm  # (T, C)
-        need = np.maximum(need, np.where(ok.any(-1), c[np.argmax(ok, -1)], 1.0))
+        dist = np.linalg.norm(shoulder[None] - target[:, None], axis=-1)  # (T, C)
+        ok = dist <= REACH * arm
+        # out of reach at every depth: the depth that comes nearest (deepest for a low target, standing for one
+        # overhead, where a crouch only takes the shoulder further away)
+        need = np.maximum(need, np.where(ok.any(-1), c[np.argmax(ok, -1)], c[np.argmin(dist, -1)]))
     need = need * active
     T = len(need)
     ahead = np.array([need[max(0, t - width): t + lead + 1].max() for t in range(T)])
@@ -453,14 +469,20 @@ def procedural_prior(category: str, skel: Skeleton, extents: np.ndarray, fps: fl
     # object (canonical frame): on the floor in front, grasp centre at hold_forward; lifted to hold_height
     centre = np.mean([f.point for f in frames.values()], 0)
     side_y = 0.0 if cat.hands == "LR" else (0.12 if cat.hands == "L" else -0.12)
-    obj_rest = np.array([cat.hold_forward - centre[0], side_y - centre[1], -lo[2]])
-    obj_hold = np.array([cat.hold_forward, side_y, cat.hold_height]) - centre
+    rest_forward = cat.hold_forward if cat.rest_forward is None else cat.rest_forward
+    grip_rest = np.array([rest_forward, side_y, centre[2] - lo[2]])  # the grasp centre on the floor, then held
+    grip_hold = np.array([cat.hold_forward, side_y, cat.hold_height])
     a = (np.arange(T) - n_reach) / max(n_lift, 1)
-    if category == "largetable_overhead":  # up first, then back over the head
-        ax, az = _smooth(2 * a - 1), _smooth(2 * a)
+    if cat.flip_deg:  # up in front while it turns, back over the head in the second part (OMOMO's overhead clips)
+        ax, az = _smooth((a - 0.4) / 0.6), _smooth(a)
     else:
         ax = az = _smooth(a)
-    obj_plan = obj_rest + np.stack([ax, ax, az], -1) * (obj_hold - obj_rest)
+    grip = grip_rest + np.stack([ax, ax, az], -1) * (grip_hold - grip_rest)
+    # the object's canonical frame turned about the grasp line (y) by -flip (its top toward the body, legs
+    # forward, then up): canonical point X -> obj_rot (X - centre) + grip
+    obj_rot = _y_rot(-np.deg2rad(cat.flip_deg) * _smooth(a))
+    obj_plan = grip - np.einsum("tij,j->ti", obj_rot, centre)
+    obj_rest = obj_plan[0]
     # wrist targets: hanging hands -> pre-grasp (6 cm off the surface) -> palm on the grasp frame -> follow
     rest_w = _hand_rest_world(skel)
     pts_body, pts_target, pts_w, rot_body, rot_target, rot_w = [], [], [], [], [], []
@@ -497,11 +519,11 @@ def procedural_prior(category: str, skel: Skeleton, extents: np.ndarray, fps: fl
                 tgt_q[i] = _slerp(q_rest, q_grasp, b)
             elif i < n_touch:
                 b = _smooth((i - (n_touch - 8)) / 8.0)
-                tgt_p[i] = t + (1 - b) * 0.06 * f.normal + obj_plan[i]
-                tgt_q[i] = q_grasp
+                tgt_p[i] = obj_rot[i] @ (t + (1 - b) * 0.06 * f.normal) + obj_plan[i]
+                tgt_q[i] = _mat_to_quat(obj_rot[i] @ R)
             else:
-                tgt_p[i] = t + obj_plan[i]
-                tgt_q[i] = q_grasp
+                tgt_p[i] = obj_rot[i] @ t + obj_plan[i]
+                tgt_q[i] = _mat_to_quat(obj_rot[i] @ R)
         pts_body.append(wid)
         pts_target.append(tgt_p)
         pts_w.append(np.full(T, WRIST_W))
