@@ -361,13 +361,6 @@ def _smooth(a):
     return a * a * (3 - 2 * a)
 
 
-def _y_rot(a) -> np.ndarray:
-    """Rotations (..., 3, 3) by angles a about +y."""
-    a = np.asarray(a, np.float64)
-    c, s, z, o = np.cos(a), np.sin(a), np.zeros_like(a), np.ones_like(a)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
-
-
 def _mat_to_quat(R) -> np.ndarray:
     return np.asarray(rot.mat_to_quat(np.asarray(R, np.float32)), np.float64)
 
@@ -466,7 +459,8 @@ def procedural_prior(category: str, skel: Skeleton, extents: np.ndarray, fps: fl
     n_touch = n_reach - 4  # the palms arrive; fingers close over the last frames of the reach
     n_first = n_reach - 2  # first contact frame
     lo, hi = geom.mesh.bounds
-    # object (canonical frame): on the floor in front, grasp centre at hold_forward; lifted to hold_height
+    # object (canonical frame): on the floor in front, grasp centre at rest_forward; lifted to hold_height at
+    # hold_forward
     centre = np.mean([f.point for f in frames.values()], 0)
     side_y = 0.0 if cat.hands == "LR" else (0.12 if cat.hands == "L" else -0.12)
     rest_forward = cat.hold_forward if cat.rest_forward is None else cat.rest_forward
@@ -480,7 +474,8 @@ def procedural_prior(category: str, skel: Skeleton, extents: np.ndarray, fps: fl
     grip = grip_rest + np.stack([ax, ax, az], -1) * (grip_hold - grip_rest)
     # the object's canonical frame turned about the grasp line (y) by -flip (its top toward the body, legs
     # forward, then up): canonical point X -> obj_rot (X - centre) + grip
-    obj_rot = _y_rot(-np.deg2rad(cat.flip_deg) * _smooth(a))
+    turn = -np.deg2rad(cat.flip_deg) * _smooth(a)
+    obj_rot = retarget._axis_rot(np.broadcast_to([0.0, 1.0, 0.0], turn.shape + (3,)), turn)
     obj_plan = grip - np.einsum("tij,j->ti", obj_rot, centre)
     obj_rest = obj_plan[0]
     # wrist targets: hanging hands -> pre-grasp (6 cm off the surface) -> palm on the grasp frame -> follow
