@@ -128,6 +128,41 @@ def test_policy_controller_sees_what_the_mjx_env_sees():
     assert r.frames == T and np.isfinite(r.duration_s)
 
 
+def test_evaluation_starts_where_training_resets():
+    """eval-expert's MuJoCo C start state at frame n (reference_state) is the env's reference state
+    initialisation at time n / fps (reference_qpos_qvel): the same qpos and qvel, first and last frames too."""
+    import jax.numpy as jp
+    import mujoco
+
+    from hoijax.body import names
+    from hoijax.body import rotations as rot
+    from hoijax.data.clip import kinematics
+    from hoijax.data.library import build_library, reference_at
+    from hoijax.envs.imitation import ImitationEnv
+    from hoijax.eval.imitation import reference_state
+
+    T = 30
+    t = np.arange(T) / 30.0
+    root = np.stack([1.5 * t, 0.3 * t**2, 0.9 + 0.05 * np.sin(5 * t)], -1)
+    tilt = rot.axis_angle_to_quat(np.array([0.3, 0.0, 0.0]))  # tilted and turning: body != world spin
+    quat = np.stack([rot.quat_mul(rot.axis_angle_to_quat(np.array([0.0, 0.0, 0.8 * s])), tilt) for s in t])
+    dof = np.zeros((T, 153), np.float32)
+    dof[:, names.BODY_DOF] = 0.3 * np.sin(4 * t[:, None] + np.arange(63)[None])
+    clip = from_arrays("turn", 30.0, root, quat, dof)
+    offsets = fitted_skeleton().offsets
+    lib = build_library([clip], offsets)
+    env = ImitationEnv(lib)
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    kin = kinematics(clip, offsets)
+    for n in (0, 7, T - 1):
+        reference_state(m, d, clip, kin, n)
+        qpos, qvel = env.reference_qpos_qvel(reference_at(lib, jp.int32(0), jp.float32(n / clip.fps)))
+        np.testing.assert_allclose(np.asarray(qpos), d.qpos, atol=1e-4, err_msg=f"qpos at frame {n}")
+        np.testing.assert_allclose(np.asarray(qvel), d.qvel, atol=1e-3, err_msg=f"qvel at frame {n}")
+    assert np.abs(d.qvel[3:6]).max() > 0.5 and np.abs(d.qvel[:3]).max() > 1.0  # the test moves and turns the root
+
+
 def test_mjx_evaluation_agrees_with_mujoco_c(model):
     """evaluate_mjx (all clips at once, MJX) gives the verdicts and durations of evaluate_clip (MuJoCo C).
     Rigid hands: on XLA:CPU (jax 0.10.2, 2 cores) a vmapped batch of two 153-DoF models deadlocks."""
