@@ -90,6 +90,9 @@ def main(argv=None) -> int:
                    help="rl_games' KL-adaptive learning rate around this KL (default: the constant --lr)")
     p.add_argument("--failure-sampling", type=float, default=0.0,
                    help="share of clip draws by per-clip failure rate (PHC's hard negative mining; 0: off)")
+    p.add_argument("--time-sampling", type=float, default=0.0,
+                   help="share of each clip's start times drawn by its per-bin failure rates (0: uniform times)")
+    p.add_argument("--time-bin", type=float, default=0.5, help="start-time bin width (s) of --time-sampling")
     p.add_argument("--init-from", type=Path, default=None,
                    help="a shipped checkpoint folder to start a run dir without a checkpoint from")
     p.add_argument("--value-warmup", type=int, default=50,
@@ -170,6 +173,7 @@ def main(argv=None) -> int:
     hands = a.hands or ("rigid" if a.expert == "full_body" else "articulated")
     cfg = ExpertRunConfig(hands=hands, ppo=ppo, ckpt_every=a.ckpt_every, action=a.action, physics=a.physics,
                           threads=a.threads, hidden=widths(a.hidden), failure_sampling=a.failure_sampling,
+                          time_sampling=a.time_sampling, time_bin_s=a.time_bin,
                           value_warmup=a.value_warmup, refit_value=a.refit_value, first_frame_prob=a.first_frame,
                           keep_every=a.keep_every,
                           start_noise=start_noise())

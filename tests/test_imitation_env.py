@@ -28,6 +28,17 @@ def env_and_lib():
     return ImitationEnv(lib), lib
 
 
+def test_reset_starts_in_the_weighted_time_bin_and_reports_it(env_and_lib):
+    """With start-bin weights bound (train --time-sampling) a reset starts in the bin they pick, and the env
+    reports the reference clock's bin, as PPO counts it."""
+    env, lib = env_and_lib
+    timed = env.bind(lib.replace(start_weight=jp.asarray([[0.0, 0.0, 1.0, 0.0]]), start_bin_s=0.5))  # 1.0-1.5 s
+    s = jax.jit(timed.reset)(jax.random.PRNGKey(5))
+    t0 = float(s.info["t0"])
+    assert 1.0 <= t0 < 1.5 and int(timed.time_bin(s.info)) == 2
+    assert int(timed.time_bin({**s.info, "step": jp.int32(30)})) == 3  # one second later, clamped to the last
+
+
 def test_reference_state_init_matches_the_reference(env_and_lib):
     env, lib = env_and_lib
     assert env.action_size == 63 and env.mj_model.nu == 153

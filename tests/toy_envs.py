@@ -41,3 +41,34 @@ class TwoClips:
         t = s.t + 1
         fail, trunc = s.info["clip"] == 1, (s.info["clip"] == 0) & (t >= 4)
         return s.replace(t=t, done=(fail | trunc).astype(jp.float32), info={**s.info, "truncated": trunc})
+
+
+class TimedClips(TwoClips):
+    """TwoClips on a reference clock: a start (clip, t0) comes from `draw(data, key)`, the clock advances
+    `dt` a step, clip 0 is truncated at its end (`data.duration`) and clip 1 fails at the step its clock
+    passes `fail_at` (s); a clip-1 start after that point plays to the end. `time_bin(info)` is the
+    library's bin of the clock, as ClipTrackingEnv's."""
+
+    def __init__(self, data, draw, dt=1 / 30, fail_at=0.2):
+        super().__init__(data, draw)
+        self.dt, self.fail_at = dt, fail_at
+
+    def bind(self, data):
+        return TimedClips(data, self._draw, self.dt, self.fail_at)
+
+    def time_bin(self, info):
+        return self._data.time_bin(info["t0"] + info["step"] * self.dt)
+
+    def reset(self, key):
+        clip, t0 = self._draw(self._data, key)
+        return ToyStateInfo(jp.zeros((), jp.int32), jp.ones(2), jp.zeros(()), jp.zeros(()), {},
+                            {"clip": clip, "t0": t0, "step": jp.zeros((), jp.int32),
+                             "truncated": jp.zeros((), bool)})
+
+    def step(self, s, a):
+        step = s.info["step"] + 1
+        now = s.info["t0"] + step * self.dt
+        fail = (s.info["clip"] == 1) & (now >= self.fail_at) & (now - self.dt < self.fail_at)
+        trunc = ~fail & (now >= self._data.duration(s.info["clip"]))
+        return s.replace(t=s.t + 1, done=(fail | trunc).astype(jp.float32),
+                         info={**s.info, "step": step, "truncated": trunc})

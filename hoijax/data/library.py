@@ -2,7 +2,9 @@
 
 `reference_at(lib, clip_id, t)` interpolates root and body poses (lerp / normalised lerp), hinge angles,
 velocities, the object pose and contacts (nearest frame) at time t seconds; it is pure and vmaps over
-(clip_id, t). `sample_start` draws (clip, start time) for reference state initialisation.
+(clip_id, t). `sample_start` draws (clip, start time) for reference state initialisation: the clip by
+`weight`, the time uniformly, or, with `start_weight` set, first a bin of `start_bin_s` seconds by that
+clip's row of bin probabilities and then a time within the bin (train.sampling.start_weights).
 """
 
 from __future__ import annotations
@@ -36,6 +38,9 @@ class MotionLibrary:
     weight: jax.Array  # (N,) sampling weight
     fps: float = struct.field(pytree_node=False, default=30.0)
     names: tuple[str, ...] = struct.field(pytree_node=False, default=())
+    # (N, start_bins(lib)) probabilities of a start's time bin within each clip; None: uniform times
+    start_weight: jax.Array | None = None
+    start_bin_s: float = struct.field(pytree_node=False, default=0.5)
 
     @property
     def num_clips(self) -> int:
@@ -43,6 +48,15 @@ class MotionLibrary:
 
     def duration(self, clip_id) -> jax.Array:
         return (self.length[clip_id] - 1) / self.fps
+
+    @property
+    def num_start_bins(self) -> int:
+        """Start-time bins per clip (static: the columns of `start_weight`; 1 without it)."""
+        return 1 if self.start_weight is None else self.start_weight.shape[-1]
+
+    def time_bin(self, t) -> jax.Array:
+        """The start bin (int32) that holds time t (s), clamped to the bins there are."""
+        return jp.clip(jp.floor(t / self.start_bin_s), 0, self.num_start_bins - 1).astype(jp.int32)
 
 
 def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibrary:
@@ -58,7 +72,8 @@ def build_library(clips: list[MotionClip], offsets, weights=None) -> MotionLibra
     T = max(c.num_frames for c in clips)
     pad = lambda a: np.concatenate([a, np.repeat(a[-1:], T - len(a), 0)], 0)
     cols: dict[str, list[np.ndarray]] = {k: [] for k in MotionLibrary.__dataclass_fields__
-                                         if k not in ("fps", "names", "length", "weight", "has_object")}
+                                         if k not in ("fps", "names", "length", "weight", "has_object",
+                                                       "start_weight", "start_bin_s")}
     for c in clips:
         kin = kinematics(c, offsets)
         dof = np.unwrap(np.asarray(c.dof), axis=0)
@@ -103,11 +118,27 @@ def reference_at(lib: MotionLibrary, clip_id, t) -> dict[str, jax.Array]:
     }
 
 
+def uniform_start_weight(lib: MotionLibrary, bin_s: float, min_remaining: float = 0.0) -> np.ndarray:
+    """(N, B) start-bin probabilities, uniform over each clip's bins that a start can fall in (those that begin
+    before the clip's end less `min_remaining`), with B bins of `bin_s` seconds covering the longest clip."""
+    if not bin_s > 0:
+        raise ValueError(f"start bin width must be > 0 s, got {bin_s}")
+    span = np.maximum((np.asarray(lib.length) - 1) / lib.fps - min_remaining, 0.0)
+    n_bins = max(int(np.ceil(float(np.max((np.asarray(lib.length) - 1) / lib.fps)) / bin_s)), 1)
+    valid = (np.arange(n_bins)[None] * bin_s < span[:, None]) | (np.arange(n_bins)[None] == 0)
+    return valid / valid.sum(1, keepdims=True)
+
+
 def sample_start(lib: MotionLibrary, key: jax.Array, min_remaining: float = 0.0, first_frame: float = 0.0):
     """(clip_id, start time) for reference state initialisation: clip by weight, time uniform, or the clip's
     first frame with probability `first_frame` (where an evaluation and a plan start every clip)."""
     k1, k2, k3 = jax.random.split(key, 3)
     clip_id = jax.random.choice(k1, lib.num_clips, p=lib.weight)
     span = jp.maximum(lib.duration(clip_id) - min_remaining, 0.0)
-    t0 = jax.random.uniform(k2, ()) * span
+    if lib.start_weight is None:
+        t0 = jax.random.uniform(k2, ()) * span
+    else:  # a bin by the clip's row, then uniform within it, kept inside the span
+        kb, ku = jax.random.split(k2)
+        b = jax.random.categorical(kb, jp.log(jp.maximum(lib.start_weight[clip_id], 1e-30)))
+        t0 = jp.minimum((b + jax.random.uniform(ku, ())) * lib.start_bin_s, span)
     return clip_id, jp.where(jax.random.uniform(k3, ()) < first_frame, 0.0, t0)

@@ -94,6 +94,11 @@ class ClipTrackingEnv(HumanoidEnv, abc.ABC):
     def _time(self, info) -> jax.Array:
         return info["t0"] + info["step"].astype(jp.float32) * self.dt
 
+    def time_bin(self, info) -> jax.Array:
+        """The library's start bin (MotionLibrary.start_bin_s) of the reference clock now: PPO counts steps
+        and failures per (clip, bin) by it, for train.sampling.start_weights."""
+        return self.lib.time_bin(self._time(info))
+
     def truncation(self, data, info) -> jax.Array:
         return self._time(info) >= self.lib.duration(info["clip"])  # the clip ran out: no failure
 

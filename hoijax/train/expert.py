@@ -27,7 +27,7 @@ import numpy as np
 from hoijax import atomic
 from hoijax.body import names
 from hoijax.data.clip import from_arrays
-from hoijax.data.library import MotionLibrary, build_library
+from hoijax.data.library import MotionLibrary, build_library, uniform_start_weight
 from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.envs.core import StartNoise
 from hoijax.planning import representation as rep
@@ -87,6 +87,10 @@ class ExpertRunConfig:
     # share of clip draws by each clip's failure rate (PHC's hard negative mining; train.sampling); 0: off
     failure_sampling: float = 0.0
     failure_decay: float = 0.99  # per-update EMA decay of the per-clip failure rates
+    # share of each clip's start times drawn by its per-bin failure rates (InterMimic's start frames follow
+    # its low-reward frames; train.sampling.start_weights), bins of time_bin_s seconds; 0: uniform times
+    time_sampling: float = 0.0
+    time_bin_s: float = 0.5
     # a start from a shipped checkpoint without a value net (of these widths) holds the policy this many
     # updates while a fresh value net is fitted to it (PPOConfig.policy_frozen_until)
     value_warmup: int = 50
@@ -339,11 +343,18 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
         from hoijax.train.ppo import env_mesh
 
         mesh = env_mesh()
-    mining = cfg.failure_sampling > 0
+    timed = cfg.time_sampling > 0
+    mining = cfg.failure_sampling > 0 or timed
     if mining and len(clip_names) != env.lib.num_clips:
         raise ValueError(f"failure sampling needs one name per clip: {len(clip_names)} names, "
                          f"{env.lib.num_clips} clips")
-    init_state, update = make_ppo(env, pcfg, cfg.ppo, mesh, num_clips=env.lib.num_clips if mining else 0)
+    uniform_w = None
+    if timed:  # the start-bin weights are data from the first update on (a later change does not recompile)
+        min_remaining = getattr(getattr(env, "cfg", None), "min_remaining_s", 0.0)  # the tests' toy envs have none
+        uniform_w = uniform_start_weight(env.lib, cfg.time_bin_s, min_remaining)
+        env = env.bind(env.lib.replace(start_weight=jp.asarray(uniform_w, jp.float32), start_bin_s=cfg.time_bin_s))
+    init_state, update = make_ppo(env, pcfg, cfg.ppo, mesh, num_clips=env.lib.num_clips if mining else 0,
+                                  time_bins=env.lib.num_start_bins)
     writer = jax.process_index() == 0
     fresh = checkpoint.newest(run_dir, ("ppo", "weights"), "updates") is None
     s = init_state(jax.random.PRNGKey(seed))
@@ -367,10 +378,13 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
         meta["init_from"] = saved["init_from"]
     lib, base_w = env.lib, np.asarray(env.lib.weight)
     hazard = sampling.load_hazard(run_dir / SAMPLING_FILE, list(clip_names)) if mining else None
+    cell_hazard = (sampling.load_cell_hazard(run_dir / SAMPLING_FILE, list(clip_names), lib.num_start_bins)
+                   if timed else None)
 
     def save_hazards():
         if mining:
-            sampling.save_sampling(run_dir / SAMPLING_FILE, list(clip_names), hazard, np.asarray(lib.weight))
+            sampling.save_sampling(run_dir / SAMPLING_FILE, list(clip_names), hazard, np.asarray(lib.weight),
+                                   cell_hazard)
 
     def save():
         save_run(run_dir, s, meta)
@@ -387,14 +401,22 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
             if mining:
                 w = sampling.failure_weights(base_w, hazard, cfg.failure_sampling)
                 lib = lib.replace(weight=jp.asarray(w, jp.float32))
+                if timed:
+                    sw = sampling.start_weights(uniform_w, cell_hazard, cfg.time_sampling)
+                    lib = lib.replace(start_weight=jp.asarray(sw, jp.float32))
             s, m = update(s, lib)
             m = jax.device_get(m)
             if mining:
                 hazard = sampling.update_hazard(hazard, m.pop("clip_failures"), m.pop("clip_steps"),
                                                 cfg.failure_decay)
+            if timed:
+                cell_hazard = sampling.update_hazard(cell_hazard, m.pop("cell_failures"), m.pop("cell_steps"),
+                                                     cfg.failure_decay)
             m = {k: float(v) for k, v in m.items()}
             if mining:
                 m["clip_weight_max"] = float(np.max(lib.weight))
+            if timed:  # the largest start-bin probability of any clip (uniform: 1 / its bins)
+                m["start_weight_max"] = float(np.max(lib.start_weight))
             now = time.perf_counter()
             row = {"update": int(s.updates), "env_steps": int(s.env_steps), **m,
                    "steps_per_s": round(cfg.ppo.num_envs * cfg.ppo.horizon / (now - last), 1),

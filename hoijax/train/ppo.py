@@ -211,7 +211,7 @@ def agreed(flag: bool) -> bool:
 
 
 def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: Mesh | None = None,
-             num_clips: int = 0):
+             num_clips: int = 0, time_bins: int = 1):
     """(init(key) -> PPOState, update(PPOState[, data]) -> (PPOState, metrics)); update is jitted.
 
     With a `mesh`, the env batch (and every per-env array of the rollout) is split over its devices and
@@ -221,6 +221,8 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
     without recompiling (train.sampling changes the library's clip weights so). With `num_clips`, the
     metrics also hold (num_clips,) counts over the rollout, by the env's `info["clip"]`: `clip_steps`
     (control steps played) and `clip_failures` (episodes ended by a termination, not a truncation).
+    With `time_bins` > 1 they also hold `cell_steps` and `cell_failures`, (num_clips * time_bins,) counts by
+    clip and by the env's `time_bin(info)` of the step (a failure counts in the bin it happened in).
     """
     if policy_cfg.obs_size != env.observation_size or policy_cfg.action_size != env.action_size:
         raise ValueError(f"policy sizes ({policy_cfg.obs_size}, {policy_cfg.action_size}) do not match the env's "
@@ -308,9 +310,12 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             out = {"obs": obs, "action": a, "log_prob": ex["log_prob"], "mu": ex["mu"], "value": v,
                    "reward": reward, "done": nxt.done, "episode_reward": nxt.reward}
             if num_clips:
-                clip = jax.nn.one_hot(nxt.info["clip"], num_clips)
-                failed = done & ~nxt.info["truncated"]
-                out["clip_steps"], out["clip_failures"] = clip.sum(0), (clip * failed[:, None]).sum(0)
+                failed = (done & ~nxt.info["truncated"]).astype(jp.float32)
+                cell = nxt.info["clip"] * time_bins
+                if time_bins > 1:
+                    cell = cell + jax.vmap(e.time_bin)(nxt.info)
+                count = lambda w: jp.zeros(num_clips * time_bins, jp.float32).at[cell].add(w)  # noqa: E731
+                out["cell_steps"], out["cell_failures"] = count(jp.ones_like(failed)), count(failed)
             return (env_next, key), out
 
         (env_state, key), traj = jax.lax.scan(one, (s.env_state, key), None, length=cfg.horizon)
@@ -378,7 +383,11 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         if cfg.kl_threshold is not None:
             metrics["learning_rate"] = learning_rate_of(opt_state)
         if num_clips:
-            metrics.update(clip_steps=traj["clip_steps"].sum(0), clip_failures=traj["clip_failures"].sum(0))
+            steps, fails = traj["cell_steps"].sum(0), traj["cell_failures"].sum(0)
+            by_clip = lambda c: c.reshape(num_clips, time_bins).sum(1)  # noqa: E731
+            metrics.update(clip_steps=by_clip(steps), clip_failures=by_clip(fails))
+            if time_bins > 1:
+                metrics.update(cell_steps=steps, cell_failures=fails)
         new = PPOState(params[0], params[1], norm, opt_state, env_state, key, s.updates + 1,
                        s.env_steps + batch)
         return new, metrics
