@@ -38,7 +38,7 @@ class MotionLibrary:
     weight: jax.Array  # (N,) sampling weight
     fps: float = struct.field(pytree_node=False, default=30.0)
     names: tuple[str, ...] = struct.field(pytree_node=False, default=())
-    # (N, start_bins(lib)) probabilities of a start's time bin within each clip; None: uniform times
+    # (N, B) probabilities of a start's time bin (B bins of start_bin_s) within each clip; None: uniform times
     start_weight: jax.Array | None = None
     start_bin_s: float = struct.field(pytree_node=False, default=0.5)
 

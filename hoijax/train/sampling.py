@@ -13,10 +13,10 @@ with `base` the library's own weights, so every clip keeps at least (1 - mix) of
 Within a clip, start times can follow failures too (InterMimic draws its start frames with weights that
 grow where its rollouts score low): PPO then counts per (clip, time bin), the hazard is kept per cell, and
 a start's bin is drawn from `start_weights`, where a failure in bin b also raises the bins before it
-(`spread` gamma^k for bin b - k), so that starts come shortly before the hard moment, not only inside it.
-These are
-plain numpy functions the trainer calls between updates; the library's `weight` array is data to the
-jitted update, so changing it does not recompile.
+(by gamma^k for bin b - k), so that starts come shortly before the hard moment, not only inside it.
+
+These are plain numpy functions the trainer calls between updates; the library's `weight` and
+`start_weight` arrays are data to the jitted update, so changing them does not recompile.
 """
 
 from __future__ import annotations
