@@ -45,17 +45,21 @@ def test_sampling_file_round_trip(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
+def _still_clip(name, T):
+    """A T-frame 30 fps clip that stands still at the origin (the sampling tests need only its length)."""
+    from hoijax.data.clip import from_arrays
+
+    return from_arrays(name, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
+
+
 def _two_clip_run(**run):
     """TwoClips ('a' never fails, 'b' fails every step) on 8-frame clips, and a tiny failure-sampling run."""
     from hoijax.body.skeleton import fitted_skeleton
-    from hoijax.data.clip import from_arrays
     from hoijax.data.library import build_library, sample_start
     from hoijax.train.expert import ExpertRunConfig
     from hoijax.train.ppo import PPOConfig
 
-    T = 8
-    clip = lambda n: from_arrays(n, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
-    env = TwoClips(build_library([clip("a"), clip("b")], fitted_skeleton().offsets),
+    env = TwoClips(build_library([_still_clip("a", 8), _still_clip("b", 8)], fitted_skeleton().offsets),
                    lambda lib, key: sample_start(lib, key)[0])
     ppo = PPOConfig(num_envs=16, horizon=8, num_epochs=1, num_minibatches=2, value_hidden=(4,))
     return env, ExpertRunConfig(ppo=ppo, hidden=(4,), failure_sampling=0.8, ckpt_every=100, **run)
@@ -135,11 +139,9 @@ def test_sample_start_draws_times_inside_the_bins_it_weights():
     import jax
 
     from hoijax.body.skeleton import fitted_skeleton
-    from hoijax.data.clip import from_arrays
     from hoijax.data.library import build_library, sample_start, uniform_start_weight
 
-    clip = lambda n, T: from_arrays(n, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
-    lib = build_library([clip("long", 61), clip("short", 16)], fitted_skeleton().offsets)  # 2.0 s and 0.5 s
+    lib = build_library([_still_clip("long", 61), _still_clip("short", 16)], fitted_skeleton().offsets)  # 2, 0.5 s
     u = uniform_start_weight(lib, 0.5, min_remaining=0.2)
     # 4 bins of 0.5 s cover 2 s; 'long' may start before 1.8 s (bins 0-3), 'short' before 0.3 s (bin 0)
     np.testing.assert_allclose(u, [[0.25] * 4, [1.0, 0, 0, 0]])
@@ -179,12 +181,9 @@ def test_ppo_counts_steps_and_failures_per_clip_and_time_bin():
 
 def _timed_library():
     from hoijax.body.skeleton import fitted_skeleton
-    from hoijax.data.clip import from_arrays
     from hoijax.data.library import build_library
 
-    T = 31  # 1.0 s
-    clip = lambda n: from_arrays(n, 30.0, np.zeros((T, 3)), np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153)))
-    return build_library([clip("a"), clip("b")], fitted_skeleton().offsets)
+    return build_library([_still_clip("a", 31), _still_clip("b", 31)], fitted_skeleton().offsets)  # 1.0 s each
 
 
 def test_the_trainer_starts_more_often_before_where_a_clip_fails_and_resumes_it(tmp_path):
