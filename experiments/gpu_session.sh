@@ -169,13 +169,17 @@ start() {
   # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
   # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
   # RUNS names one HOI run per object as hoi_<object> (hoi_largetable, hoi_smallbox), its pack .devcarry/expert/hoi_<object>.npz
+  # An A/B arm is hoi_<object>.<tag>: the same pack and init, plus the options in HOI_ARGS_<tag> (e.g. RUNS="hoi_smallbox
+  # hoi_smallbox.ts" HOI_ARGS_ts="--time-sampling 0.5": two arms of one object side by side on the card)
   for run in $RUNS; do
     [[ $run == hoi_* ]] || continue
-    local obj=${run#hoi_}
-    [ -e ".devcarry/expert/$run.npz" ] || { echo "$run: no .devcarry/expert/$run.npz carried (make gpu-carry builds it)"; continue; }
+    local base=${run%%.*} tag="" arm_args=""
+    [[ $run == *.* ]] && { tag=${run#*.}; local v="HOI_ARGS_$tag"; arm_args=${!v:-}; }
+    local obj=${base#hoi_}
+    [ -e ".devcarry/expert/$base.npz" ] || { echo "$run: no .devcarry/expert/$base.npz carried (make gpu-carry builds it)"; continue; }
     launch "$run" python3 experiments/train_expert.py --expert hoi --object "$obj" \
-      --pack ".devcarry/expert/$run.npz" --run-dir "$R/$run" --envs 4096 --minutes 60 --ckpt-every 10 --lr 1e-6 --kl-threshold 0.2 --action residual --failure-sampling 0.5 \
-      $(hoi_init "$obj") $(warp_physics) ${HOI_ARGS:-}
+      --pack ".devcarry/expert/$base.npz" --run-dir "$R/$run" --envs 4096 --minutes 60 --ckpt-every 10 --lr 1e-6 --kl-threshold 0.2 --action residual --failure-sampling 0.5 \
+      $(hoi_init "$obj") $(warp_physics) ${HOI_ARGS:-} $arm_args
   done
   # BENCH=env: the env benchmark runs while the experts build on the CPU (their first GPU update starts about
   # 270 s in), and the planner, which uses the card at once, starts after it. Beside a building expert a variant
