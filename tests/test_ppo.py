@@ -210,6 +210,18 @@ def test_stored_log_probs_match_the_loss_when_nothing_changes():
     assert abs(float(m["approx_kl"])) < 1e-5 and float(m["clip_frac"]) == 0.0 and abs(float(m["kl"])) < 1e-6
 
 
+def test_update_logs_the_kl_before_its_first_step_and_after_its_last():
+    """kl_start (first minibatch, before any step) is the rollout's policy against the learner's: 0 while the two
+    agree; kl_end (last minibatch) is the update's drift, above the mean over its minibatches as the KL grows."""
+    pcfg = PolicyConfig(obs_size=4, action_size=2, hidden=(8,), activation="tanh", log_std_init=-1.0)
+    cfg = PPOConfig(num_envs=8, horizon=8, num_epochs=2, num_minibatches=4, learning_rate=3e-2, value_hidden=(8,),
+                    normalizer_warmup=0)
+    init, update = make_ppo(Reach2D(), pcfg, cfg)
+    _, m = update(init(jax.random.PRNGKey(4)))
+    assert abs(float(m["kl_start"])) < 1e-7
+    assert float(m["kl_end"]) > float(m["kl"]) > 1e-4
+
+
 def test_first_update_fits_only_the_normalizer():
     """Update 1 (normalizer_warmup 1) leaves policy, value and Adam state as they were; update 2 moves them."""
     env = Reach2D()

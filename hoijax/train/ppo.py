@@ -378,6 +378,9 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
         hold = lambda new, old: jax.tree.map(lambda n, o: jp.where(held, o, n), new, old)
         params, norm = (hold(params[0], s.policy), params[1]), hold(norm, s.norm)
         metrics = {k: jp.mean(v) for k, v in infos.items()}
+        # the KL of the first minibatch, before any step, is the rollout's policy against the learner's on the same
+        # samples (0 up to rounding: anything more is a mismatch); that of the last is how far the update went
+        metrics.update(kl_start=infos["kl"][0, 0], kl_end=infos["kl"][-1, -1])
         metrics.update(reward=jp.mean(traj["episode_reward"]), done_frac=jp.mean(traj["done"]),
                        value=jp.mean(traj["value"]))
         if cfg.kl_threshold is not None:
