@@ -11,6 +11,7 @@
 #   bash experiments/gpu_session.sh warp-part              # keep the carried piece of MuJoCo Warp (make gpu-warp):
 #                                                          # one call per .devcarry/warp_partN, then one with .whl
 #   [RUNS=...] bash experiments/gpu_session.sh start SECS  # install, launch trainers, pack at SECS
+#   [RUNS=...] bash experiments/gpu_session.sh plan        # print the trainer commands `start` would launch
 #   [RUNS=...] bash experiments/gpu_session.sh all SECS    # start, then stop + pack everything at SECS
 #   bash experiments/gpu_session.sh wait SECS              # keep the machine busy SECS, progress, pack
 #   bash experiments/gpu_session.sh stop SECS RUN...       # after SECS touch RUN/STOP, wait for exit, pack
@@ -249,6 +250,10 @@ bench)  # the benchmarks alone (a call with little device time left)
   bench "${2:-200}" "${3:-75}" ;;
 start)
   start; sleep_until "$2"; pack $RUNS ;;
+plan)  # the trainer commands `start` would launch for these RUNS and *_ARGS; nothing is installed or launched
+  install() { :; }; bench() { :; }; bench_env() { :; }; seed() { :; }
+  launch() { local name=$1; shift; echo "$name: $*"; }
+  start ;;
 all)  # one call: train, and stop + pack everything at SECS
   start; STOP_TRIES=15 stop_and_pack "$2" $RUNS ;;
 wait)
@@ -264,5 +269,5 @@ halt)  # RUN...: stop trainers (they save first) without packing, e.g. before a 
   done
   for run in "$@"; do rm -f "$R/$run/STOP"; done; echo "halted: $*" ;;
 *)
-  echo "usage: $0 bench|bench-env|warp-part|start|all|wait|stop|halt ..."; exit 2 ;;
+  echo "usage: $0 bench|bench-env|warp-part|start|plan|all|wait|stop|halt ..."; exit 2 ;;
 esac

@@ -98,3 +98,22 @@ def test_pack_keeps_within_what_a_call_returns(tmp_path):
     assert r.returncode == 0, r.stderr
     assert {n.split("/")[0] for n in _unpacked(tmp_path)} == {"hoi_a", "hoi_b"}
     assert "expert_full: not packed" in r.stdout
+
+
+def test_an_ab_arm_shares_its_objects_pack_and_adds_its_own_options(tmp_path):
+    """RUNS hoi_<object>.<tag>: the arm trains on hoi_<object>'s pack plus HOI_ARGS_<tag>; the plain run not."""
+    (tmp_path / ".devcarry" / "expert").mkdir(parents=True)
+    (tmp_path / ".devcarry" / "expert" / "hoi_smallbox.npz").write_bytes(b"")
+    r = subprocess.run(["bash", str(SCRIPT), "plan"], capture_output=True, text=True, timeout=60, cwd=tmp_path,
+                       env={**os.environ, "HOIJAX_RUNS": str(tmp_path / "runs"), "OUT": str(tmp_path / "out"),
+                            "RUNS": "hoi_smallbox hoi_smallbox.ts hoi_largetable",
+                            "HOI_ARGS_ts": "--time-sampling 0.5"})
+    assert r.returncode == 0, r.stderr
+    lines = {ln.split(": ", 1)[0]: ln.split(": ", 1)[1] for ln in r.stdout.splitlines() if ": " in ln}
+    plain, arm = lines["hoi_smallbox"].split(), lines["hoi_smallbox.ts"].split()
+    for cmd, run in ((plain, "hoi_smallbox"), (arm, "hoi_smallbox.ts")):
+        assert cmd[cmd.index("--object") + 1] == "smallbox"
+        assert cmd[cmd.index("--pack") + 1] == ".devcarry/expert/hoi_smallbox.npz"
+        assert cmd[cmd.index("--run-dir") + 1] == str(tmp_path / "runs" / run)
+    assert arm[-2:] == ["--time-sampling", "0.5"] and "--time-sampling" not in plain
+    assert lines["hoi_largetable"].startswith("no .devcarry/expert/hoi_largetable.npz carried")  # not launched
