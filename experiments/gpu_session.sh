@@ -19,7 +19,7 @@
 #
 # FULL_ARGS adds (or, given later, overrides) train_expert.py options of the full-body run; FULL_CLIPS picks its
 # corpus clips (name parts). HOI_ARGS does the same for the HOI run (e.g. HOI_ARGS="--time-sampling 0.5": start times
-# drawn by failure within each clip, docs/EXPERTS.md, session 35).
+# drawn by failure within each clip, docs/EXPERTS.md, session 35; session 36 trained the shipped smallbox expert so).
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
 # RUNS (default "hoi_largetable expert_full"; also hoi_smallbox, and planner) picks the trainers; BENCH=1 runs the benchmarks
