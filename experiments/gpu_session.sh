@@ -175,7 +175,11 @@ start() {
   for run in $RUNS; do
     [[ $run == hoi_* ]] || continue
     local base=${run%%.*} tag="" arm_args=""
-    [[ $run == *.* ]] && { tag=${run#*.}; local v="HOI_ARGS_$tag"; arm_args=${!v:-}; }
+    if [[ $run == *.* ]]; then
+      tag=${run#*.}
+      [[ $tag =~ ^[A-Za-z0-9_]+$ ]] || { echo "$run: arm tag '$tag' must be letters, digits or _ (it names HOI_ARGS_<tag>)"; continue; }
+      local v="HOI_ARGS_$tag"; arm_args=${!v:-}
+    fi
     local obj=${base#hoi_}
     [ -e ".devcarry/expert/$base.npz" ] || { echo "$run: no .devcarry/expert/$base.npz carried (make gpu-carry builds it)"; continue; }
     launch "$run" python3 experiments/train_expert.py --expert hoi --object "$obj" \

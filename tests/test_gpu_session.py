@@ -106,7 +106,7 @@ def test_an_ab_arm_shares_its_objects_pack_and_adds_its_own_options(tmp_path):
     (tmp_path / ".devcarry" / "expert" / "hoi_smallbox.npz").write_bytes(b"")
     r = subprocess.run(["bash", str(SCRIPT), "plan"], capture_output=True, text=True, timeout=60, cwd=tmp_path,
                        env={**os.environ, "HOIJAX_RUNS": str(tmp_path / "runs"), "OUT": str(tmp_path / "out"),
-                            "RUNS": "hoi_smallbox hoi_smallbox.ts hoi_largetable",
+                            "RUNS": "hoi_smallbox hoi_smallbox.ts hoi_smallbox.a-b hoi_largetable",
                             "HOI_ARGS_ts": "--time-sampling 0.5"})
     assert r.returncode == 0, r.stderr
     lines = {ln.split(": ", 1)[0]: ln.split(": ", 1)[1] for ln in r.stdout.splitlines() if ": " in ln}
@@ -117,3 +117,4 @@ def test_an_ab_arm_shares_its_objects_pack_and_adds_its_own_options(tmp_path):
         assert cmd[cmd.index("--run-dir") + 1] == str(tmp_path / "runs" / run)
     assert arm[-2:] == ["--time-sampling", "0.5"] and "--time-sampling" not in plain
     assert lines["hoi_largetable"].startswith("no .devcarry/expert/hoi_largetable.npz carried")  # not launched
+    assert lines["hoi_smallbox.a-b"].startswith("arm tag 'a-b' must be")
