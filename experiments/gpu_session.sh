@@ -43,6 +43,8 @@ elapsed() { echo $(( $(date +%s) - T0 )); }
 
 progress() {
   nvidia-smi --query-gpu=name,utilization.gpu,memory.used --format=csv,noheader 2>/dev/null
+  # the compile caches a later session could carry to skip the setup's compiles (session 36: setup 239 s of a 550-s call)
+  du -sh data/cache/jax "${WARP_CACHE_PATH:-/nonexistent}" 2>/dev/null | tr '\n' ' '; echo
   # a trainer that exited early says so here (session 27: one ended silently after its setup, unseen for 18 min)
   for f in "$R"/*.log; do [ -e "$f" ] || continue; local n; n=$(basename "$f" .log)
     pgrep -f -- "--run-dir $R/$n " >/dev/null && echo "== $f (running)" || echo "== $f (NOT RUNNING)"

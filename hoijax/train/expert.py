@@ -336,6 +336,7 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t_build = time.perf_counter() if t_build is None else t_build
+    t_env = time.perf_counter()  # the setup is logged by phase: env, PPO build, first reset, checkpoint
     cfg = _start_config(cfg, run_dir, init, log)
     pcfg = PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=cfg.hidden,
                         activation="silu")
@@ -357,14 +358,18 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
                                   time_bins=env.lib.num_start_bins)
     writer = jax.process_index() == 0
     fresh = checkpoint.newest(run_dir, ("ppo", "weights"), "updates") is None
+    t_reset = time.perf_counter()
     s = init_state(jax.random.PRNGKey(seed))
+    t_load = time.perf_counter()
     s = resume_state(run_dir, s, log)
     if fresh and init is not None:
         s, _ = init_from(s, Path(init), pcfg, cfg.ppo.value_hidden, log)
         if mining and (Path(init) / SAMPLING_FILE).exists() and not (run_dir / SAMPLING_FILE).exists():
             atomic.write_bytes(run_dir / SAMPLING_FILE, (Path(init) / SAMPLING_FILE).read_bytes())
     log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
-        f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s")
+        f"act {pcfg.action_size}, envs {cfg.ppo.num_envs}, setup {time.perf_counter() - t_build:.0f}s (env "
+        f"{t_env - t_build:.0f}s, PPO build {t_reset - t_env:.0f}s, first reset {t_load - t_reset:.0f}s, "
+        f"checkpoint {time.perf_counter() - t_load:.0f}s)")
     meta = {"expert": kind, "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
             # what the process runs at (train.ppo.set_matmul_precision; None: JAX's default, TF32 on recent GPUs)
             "matmul_precision": jax.config.jax_default_matmul_precision,
