@@ -1,6 +1,7 @@
 """experiments/gpu_session.sh packs a run's newest consistent checkpoint into $OUT (no GPU needed)."""
 
 import os
+import shutil
 import subprocess
 import tarfile
 from pathlib import Path
@@ -118,3 +119,59 @@ def test_an_ab_arm_shares_its_objects_pack_and_adds_its_own_options(tmp_path):
     assert arm[-2:] == ["--time-sampling", "0.5"] and "--time-sampling" not in plain
     assert lines["hoi_largetable"].startswith("no .devcarry/expert/hoi_largetable.npz carried")  # not launched
     assert lines["hoi_smallbox.a-b"].startswith("arm tag 'a-b' must be")
+
+
+def _script(cwd: Path, root: Path, *args, **env) -> subprocess.CompletedProcess:
+    cwd.mkdir(parents=True, exist_ok=True)
+    return subprocess.run(["bash", str(SCRIPT), *args], capture_output=True, text=True, timeout=120, cwd=cwd,
+                          env={**os.environ, "HOIJAX_RUNS": str(root / "runs"), "OUT": str(root / "out"),
+                               "HOIJAX_PIECES": str(root / "device"), "HOIJAX_JAX_CACHE": str(cwd / "jaxcache"),
+                               "WARP_CACHE_PATH": str(cwd / "warpcache"), "CACHE_PIECE": "4000", **env})
+
+
+def test_compile_caches_come_back_in_pieces_and_install_once_all_have_come(tmp_path):
+    """caches-out on one machine, caches-in here, one piece per warp-part call on a fresh one: the caches
+    appear only when the last piece has come, byte for byte."""
+    made = tmp_path / "made"
+    files = {"jaxcache/jit_step-abc": os.urandom(9000), "warpcache/wp_kernels_1/k.cubin": os.urandom(5000)}
+    for rel, data in files.items():
+        (made / rel).parent.mkdir(parents=True, exist_ok=True)
+        (made / rel).write_bytes(data)
+    r = _script(made, tmp_path, "caches-out")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert len(list((tmp_path / "out").glob("caches.part.*"))) >= 2  # xz cannot shrink random bytes below 4000
+
+    here = tmp_path / "here"
+    r = _script(here, tmp_path, "caches-in", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    parts = sorted((here / ".devcarry").glob("cache_part*"))
+    assert len(parts) == len(list((tmp_path / "out").glob("caches.part.*")))
+
+    device = tmp_path / "device_tree"
+    for i, part in enumerate(parts):  # each call's tree holds one piece
+        shutil.rmtree(device / ".devcarry", ignore_errors=True)
+        shutil.copytree(part, device / ".devcarry" / part.name)
+        assert not (device / "warpcache").exists()  # nothing unpacked before the last piece
+        r = _script(device, tmp_path, "warp-part")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert ("compile caches installed" in r.stdout) == (i == len(parts) - 1)
+    for rel, data in files.items():
+        assert (device / rel).read_bytes() == data
+
+
+def test_caches_in_refuses_pieces_that_do_not_match_their_checksum(tmp_path):
+    made = tmp_path / "made"
+    (made / "jaxcache").mkdir(parents=True)
+    (made / "jaxcache" / "entry").write_bytes(os.urandom(6000))
+    assert _script(made, tmp_path, "caches-out").returncode == 0
+    piece = sorted((tmp_path / "out").glob("caches.part.*"))[0]
+    piece.write_bytes(b"x" + piece.read_bytes()[1:])
+    r = _script(tmp_path / "here", tmp_path, "caches-in", str(tmp_path / "out"))
+    assert r.returncode != 0
+    assert "do not match caches.sha256" in r.stdout
+    assert not (tmp_path / "here" / ".devcarry").exists()
+
+
+def test_caches_out_without_a_cache_says_so(tmp_path):
+    r = _script(tmp_path / "bare", tmp_path, "caches-out")
+    assert r.returncode != 0 and "nothing to bring back" in r.stdout
