@@ -210,6 +210,8 @@ def _eval_expert(args) -> int:
         raise ValueError(f"unknown expert {args.expert!r}; expected pd, full_body or hoi")
     if args.expert == "pd" and args.checkpoint:
         raise ValueError(f"--checkpoint {args.checkpoint} needs --expert full_body or hoi (pd has no weights)")
+    if args.trace and args.backend != "c":
+        raise ValueError(f"--trace {args.trace} needs --backend c (got {args.backend})")
     import dataclasses
     from pathlib import Path
 
@@ -259,7 +261,9 @@ def _eval_expert(args) -> int:
         scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
         m = build_model(None, scene)
         rule = PHC_RULE
-        results = [evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps) for c in clips]
+        traces = [[] for _ in clips]
+        results = [evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
+                   for c, t in zip(clips, traces, strict=True)]
     else:
         from hoijax.data.library import build_library
         from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act, mjx_policy_act, policy_controller
@@ -280,9 +284,12 @@ def _eval_expert(args) -> int:
             results = evaluate_mjx(env, act, rule, pts)
         else:
             ctl = pd_tracking if policy is None else policy_controller(env, pcfg, policy, norm)
-            results = [evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts)
-                       for c in clips]
+            traces = [[] for _ in clips]
+            results = [evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts,
+                                     trace=t) for c, t in zip(clips, traces, strict=True)]
     info["rule"] = "intermimic+object" if rule is HOI_RULE else "phc"
+    if args.trace:
+        _write_trace(Path(args.trace), [(c.name, t) for c, t in zip(clips, traces, strict=True)])
     rows = []
     for r in results:
         rows.append(dataclasses.asdict(r))
@@ -293,6 +300,24 @@ def _eval_expert(args) -> int:
     summary = summarize([ClipResult(**row) for row in rows])
     print(json.dumps({**info, **summary, "per_clip": rows}, indent=1) if args.json else json.dumps(summary))
     return 0
+
+
+def _write_trace(path, traces) -> None:
+    """eval-expert --trace: one JSON line per control step, {"clip": name, ...}; written whole, then renamed."""
+    import os
+    import tempfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".part")
+    try:
+        with os.fdopen(fd, "w") as f:
+            for name, records in traces:
+                for rec in records:
+                    f.write(json.dumps({"clip": name, **rec}) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 def _import_mjx_quietly() -> None:
@@ -370,6 +395,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="shift every clip (body, object and start state) up by M metres: how much a reference "
                          "off the floor costs (a plan's never sits exactly on it)")
     ev.add_argument("--json", action="store_true")
+    ev.add_argument("--trace", default=None, metavar="FILE.jsonl",
+                    help="with --backend c: write one JSON line per control step of every clip (body errors, the "
+                         "worst body; with an object its error, position and the contact forces on it by hand)")
     ev.set_defaults(func=_eval_expert)
     args = p.parse_args(argv)
     _import_mjx_quietly()

@@ -85,6 +85,24 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     assert out["per_clip"][0]["duration_s"] < 0.5
 
 
+
+def test_eval_expert_traces_every_step_of_every_clip(tmp_path, capsys):
+    pack = _stand_and_fly_pack(tmp_path, 45)
+    trace = tmp_path / "out" / "trace.jsonl"
+    assert main(["eval-expert", "--pack", str(pack), "--trace", str(trace), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    rows = [json.loads(line) for line in trace.read_text().splitlines()]
+    for r in out["per_clip"]:  # the standing clip's 44 steps; the flying clip's until it failed, that step too
+        mine = [row for row in rows if row["clip"] == r["clip"]]
+        assert len(mine) == round(r["duration_s"] * 30) + (0 if r["success"] else 1)
+        assert [row["frame"] for row in mine] == list(range(1, len(mine) + 1))
+    fly = [row for row in rows if row["clip"] == "fly"]
+    assert fly[-1]["body_err_mean_m"] > 0.25 > fly[-2]["body_err_mean_m"]
+    assert main(["eval-expert", "--pack", str(pack), "--backend", "mjx", "--trace", str(trace)]) == 2
+    err = capsys.readouterr().err
+    assert "--trace" in err and "needs --backend c" in err
+
+
 def test_eval_expert_pd_on_object_clips_plays_the_object_and_judges_it(tmp_path, capsys):
     """PD on HOI clips runs in the object's scene under the HOI rule: a box whose reference flies up
     fails on the object alone, though the body tracks the same standing pose in both clips."""

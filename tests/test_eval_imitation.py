@@ -36,9 +36,12 @@ def test_joint_errors_global_and_root_relative_by_hand():
 
 def test_pd_tracking_holds_a_standing_pose(model):
     h = standing_height(model) + 0.002
+    trace = []
     r = evaluate_clip(model, _clip("stand", np.full(60, h)), fitted_skeleton().offsets, pd_tracking,
-                      SceneConfig().n_substeps)
+                      SceneConfig().n_substeps, trace=trace)
     assert r.success and r.duration_s == pytest.approx(59 / 30) and r.mpjpe_mm < 30.0
+    assert len(trace) == 59 and "object_pos" not in trace[0]  # no object: body terms only
+    assert 1000.0 * np.mean([t["body_err_mean_m"] for t in trace]) == pytest.approx(r.mpjpe_mm)
     assert 0.0 <= r.mpjpe_local_mm < 30.0 and r.failure == ""
 
 
@@ -78,9 +81,19 @@ def test_object_rule_on_a_real_hoi_clip(data_root):
     oid = m.body("object").id
     np.testing.assert_allclose(d.xpos[oid], np.asarray(clip.object_pos[0]), atol=1e-6)
     # PD tracking of the body only: the table is carried at first, then falls or lags past 0.3 m
+    trace = []
     r = evaluate_clip(m, clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
-                      rule=HOI_RULE, object_points=pts)
+                      rule=HOI_RULE, object_points=pts, trace=trace)
     assert 0.0 < r.duration_s < 89 / 30 and not r.success and r.failure in ("body", "object")
+    # the trace: every step played and the failing one, judged as the rule judged them
+    assert [t["frame"] for t in trace] == list(range(1, round(r.duration_s * 30) + 2))
+    worst = {"object": "object_err_m", "body": "body_err_mean_m"}[r.failure]
+    bound = {"object": HOI_RULE.max_object_error, "body": HOI_RULE.max_body_error}[r.failure]
+    assert trace[-1][worst] > bound and all(t[worst] <= bound for t in trace[:-1])
+    # the reference holds the table in both hands at frame 60: both push on it when the clip begins
+    f = trace[0]["contact_force_N"]
+    assert f["L_hand"] > 10.0 and f["R_hand"] > 10.0 and min(f.values()) >= 0.0
+    np.testing.assert_allclose(trace[0]["object_pos_ref"], np.asarray(clip.object_pos[1]), atol=1e-4)
     # an object bound of 0.1 mm: the first step moves the table further than that, the body stays within 5 m
     tight = evaluate_clip(m, clip, fitted_skeleton().offsets, pd_tracking, SceneConfig().n_substeps,
                           rule=SuccessRule("mean", 5.0, 0.0, 1e-4), object_points=pts)

@@ -115,11 +115,33 @@ def object_reference_state(m: mujoco.MjModel, d: mujoco.MjData, clip: MotionClip
     mujoco.mj_forward(m, d)
 
 
+def object_contact_forces(m: mujoco.MjModel, d: mujoco.MjData, object_body: int) -> dict[str, float]:
+    """Normal force (N) on the object body from each side of its contacts, summed: the left hand (wrist and
+    fingers), the right hand, the rest of the humanoid and the world (floor)."""
+    hand = {m.body(b).id: f"{side}_hand" for side, bodies in names.HAND_BODIES.items() for b in bodies
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) >= 0}
+    out = {"L_hand": 0.0, "R_hand": 0.0, "body": 0.0, "world": 0.0}
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+        if object_body not in (b1, b2):
+            continue
+        other = b2 if b1 == object_body else b1
+        mujoco.mj_contactForce(m, d, i, f6)
+        key = "world" if other == 0 else hand.get(other, "body")
+        out[key] += abs(float(f6[0]))
+    return out
+
+
 def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_substeps: int,
-                  max_distance: float = 0.25, rule: SuccessRule | None = None, object_points=None) -> ClipResult:
+                  max_distance: float = 0.25, rule: SuccessRule | None = None, object_points=None,
+                  trace: list | None = None) -> ClipResult:
     """Play `clip` under `controller(m, clip) -> act(n, d)` in MuJoCo C; see the module docstring.
     With an object in the model and the clip, the object starts at its reference pose too; `rule`
-    (default PHC's with `max_distance`) says when the clip has failed."""
+    (default PHC's with `max_distance`) says when the clip has failed. A `trace` list gets one record per
+    control step played, the failing one included: the body errors and the worst body; with an object, its
+    surface error, position against the reference's and the contact forces on it (`object_contact_forces`)."""
     rule = rule or dataclasses.replace(PHC_RULE, max_body_error=max_distance)
     kin = kinematics(clip, offsets)
     d = mujoco.MjData(m)
@@ -149,6 +171,18 @@ def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_su
         checks = (not (np.all(np.isfinite(dist)) and np.isfinite(o_err)), body_err > rule.max_body_error,
                   d.xpos[body_ids[0], 2] < rule.min_root_height,
                   rule.max_object_error is not None and o_err > rule.max_object_error)
+        if trace is not None:
+            rec = {"frame": n + 1, "body_err_mean_m": float(dist.mean()), "body_err_max_m": float(dist.max()),
+                   "worst_body": names.BODY_NAMES[int(TRACKED[int(np.argmax(dist))])],
+                   "root_z_m": float(d.xpos[body_ids[0], 2])}
+            if obj is not None:
+                forces = object_contact_forces(m, d, obj[0])
+                rec |= {"object_pos": d.xpos[obj[0]].round(4).tolist(),
+                        "object_pos_ref": np.asarray(clip.object_pos[n + 1]).round(4).tolist(),
+                        "contact_force_N": {k: round(v, 2) for k, v in forces.items()}}
+                if rule.max_object_error is not None:
+                    rec["object_err_m"] = float(o_err)
+            trace.append(rec)
         if any(checks):
             failure = FAILURES[checks.index(True)]
             break
