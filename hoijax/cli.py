@@ -314,6 +314,9 @@ def _write_trace(path, traces) -> None:
             for name, records in traces:
                 for rec in records:
                     f.write(json.dumps({"clip": name, **rec}) + "\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would outlive the rename
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
