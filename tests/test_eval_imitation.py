@@ -211,3 +211,16 @@ def test_start_crops_spaces_starts_evenly_and_keeps_a_second_to_track():
     assert [k.name for k in start_crops([short], 3)] == ["s@0"]  # under a second: frame 0 only
     with pytest.raises(ValueError, match="starts must be >= 1, got 0"):
         start_crops([c], 0)
+
+
+def test_successes_by_start_index_count_each_clips_kth_start():
+    """Two clips from 3 starts each, one of them shorter (2 crops): index k is each clip's k-th earliest frame."""
+    from hoijax.eval.imitation import ClipResult, successes_by_start
+
+    r = lambda name, ok: ClipResult(name, ok, 10.0, 1.0, 30)  # noqa: E731
+    res = [r("a@60", True), r("a@0", False), r("a@30", True), r("b_x@0", True), r("b_x@14", False)]
+    assert successes_by_start(res) == [[1, 2], [1, 2], [1, 1]]
+    assert summarize(res)["successes_by_start"] == [[1, 2], [1, 2], [1, 1]]
+    assert successes_by_start([r("a@0", True), r("whole_clip", True)]) is None  # not all start crops
+    assert "successes_by_start" not in summarize([r("whole_clip", False)])
+

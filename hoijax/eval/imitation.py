@@ -339,10 +339,33 @@ def start_crops(clips: list[MotionClip], starts: int, min_remaining_s: float = 1
     return out
 
 
+def successes_by_start(results: list[ClipResult]) -> list[list[int]] | None:
+    """[successes, starts] for each start index of `start_crops` ("<clip>@<frame>": a clip's k-th earliest
+    frame is index k), or None when the results are not start crops: where in the clips an expert fails."""
+    by_clip: dict[str, list[tuple[int, bool]]] = {}
+    for r in results:
+        clip, at, frame = r.clip.rpartition("@")
+        if not at or not frame.isdigit():
+            return None
+        by_clip.setdefault(clip, []).append((int(frame), r.success))
+    out: list[list[int]] = []
+    for starts in by_clip.values():
+        for k, (_, ok) in enumerate(sorted(starts)):
+            if k == len(out):
+                out.append([0, 0])
+            out[k][0] += int(ok)
+            out[k][1] += 1
+    return out
+
+
 def summarize(results: list[ClipResult]) -> dict:
-    """The headline figures of a set of clip results, with how many failed by each criterion."""
-    return {"clips": len(results), "success_rate": float(np.mean([r.success for r in results])),
-            "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in results])),
-            "mpjpe_local_mm": float(np.nanmean([r.mpjpe_local_mm for r in results])),
-            "mean_duration_s": float(np.mean([r.duration_s for r in results])),
-            "failures": {f: n for f in FAILURES if (n := sum(r.failure == f for r in results))}}
+    """The headline figures of a set of clip results, with how many failed by each criterion (and, for
+    start crops, the successes by start index)."""
+    out = {"clips": len(results), "success_rate": float(np.mean([r.success for r in results])),
+           "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in results])),
+           "mpjpe_local_mm": float(np.nanmean([r.mpjpe_local_mm for r in results])),
+           "mean_duration_s": float(np.mean([r.duration_s for r in results])),
+           "failures": {f: n for f in FAILURES if (n := sum(r.failure == f for r in results))}}
+    if (by_start := successes_by_start(results)) is not None:
+        out["successes_by_start"] = by_start
+    return out
