@@ -217,7 +217,7 @@ def test_successes_by_start_index_count_each_clips_kth_start():
     """Two clips from 3 starts each, one of them shorter (2 crops): index k is each clip's k-th earliest frame."""
     from hoijax.eval.imitation import ClipResult, successes_by_start
 
-    r = lambda name, ok: ClipResult(name, ok, 10.0, 1.0, 30)  # noqa: E731
+    r = lambda name, ok: ClipResult(name, ok, 10.0, 1.0, 30, 5.0)  # noqa: E731
     res = [r("a@60", True), r("a@0", False), r("a@30", True), r("b_x@0", True), r("b_x@14", False)]
     assert successes_by_start(res) == [[1, 2], [1, 2], [1, 1]]
     assert summarize(res)["successes_by_start"] == [[1, 2], [1, 2], [1, 1]]
