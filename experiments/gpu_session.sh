@@ -225,7 +225,6 @@ warp_part() {  # keep a carried piece of MuJoCo Warp (make gpu-warp) outside the
   mkdir -p "$PIECES/warp_parts"
   for d in .devcarry/warp_part*; do [ -d "$d" ] && cp -p "$d"/* "$PIECES/warp_parts"/; done
   ls -la "$PIECES/warp_parts"
-  cache_part
 }
 
 # The compile caches. The first trainer on a fresh machine spends most of its setup building Warp's kernels

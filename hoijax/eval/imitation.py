@@ -115,11 +115,18 @@ def object_reference_state(m: mujoco.MjModel, d: mujoco.MjData, clip: MotionClip
     mujoco.mj_forward(m, d)
 
 
-def object_contact_forces(m: mujoco.MjModel, d: mujoco.MjData, object_body: int) -> dict[str, float]:
-    """Normal force (N) on the object body from each side of its contacts, summed: the left hand (wrist and
-    fingers), the right hand, the rest of the humanoid and the world (floor)."""
-    hand = {m.body(b).id: f"{side}_hand" for side, bodies in names.HAND_BODIES.items() for b in bodies
+def hand_body_sides(m: mujoco.MjModel) -> dict[int, str]:
+    """Model body id -> "L_hand" / "R_hand" for every hand body (wrist and fingers) the model has."""
+    return {m.body(b).id: f"{side}_hand" for side, bodies in names.HAND_BODIES.items() for b in bodies
             if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) >= 0}
+
+
+def object_contact_forces(m: mujoco.MjModel, d: mujoco.MjData, object_body: int,
+                          hand: dict[int, str] | None = None) -> dict[str, float]:
+    """Normal force (N) on the object body from each side of its contacts, summed: the left hand (wrist and
+    fingers), the right hand, the rest of the humanoid and the world (floor). `hand`: `hand_body_sides(m)`,
+    computed once by a caller that asks every step."""
+    hand = hand_body_sides(m) if hand is None else hand
     out = {"L_hand": 0.0, "R_hand": 0.0, "body": 0.0, "world": 0.0}
     f6 = np.zeros(6)
     for i in range(d.ncon):
@@ -157,6 +164,7 @@ def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_su
     errs, local_errs, n_done = [], [], 0
     pts = None if object_points is None else np.asarray(object_points)
     failure = ""
+    hands = hand_body_sides(m) if trace is not None and obj is not None else None
     for n in range(clip.num_frames - 1):
         d.ctrl[:] = act(n, d)
         mujoco.mj_step(m, d, nstep=n_substeps)
@@ -176,7 +184,7 @@ def evaluate_clip(m: mujoco.MjModel, clip: MotionClip, offsets, controller, n_su
                    "worst_body": names.BODY_NAMES[int(TRACKED[int(np.argmax(dist))])],
                    "root_z_m": float(d.xpos[body_ids[0], 2])}
             if obj is not None:
-                forces = object_contact_forces(m, d, obj[0])
+                forces = object_contact_forces(m, d, obj[0], hands)
                 rec |= {"object_pos": d.xpos[obj[0]].round(4).tolist(),
                         "object_pos_ref": np.asarray(clip.object_pos[n + 1]).round(4).tolist(),
                         "contact_force_N": {k: round(v, 2) for k, v in forces.items()}}
