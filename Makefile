@@ -118,7 +118,7 @@ gpu-warp:
 	rm -rf .devcarry/warp_build
 
 # Everything a GPU call carries (all git-ignored; a fresh clone rebuilds it, ~4 min on 2 cores): wheels, the
-# planner's corpus pack and prior, the HOI experts' clip packs, two object folders and their convex hulls.
+# planner's corpus pack and prior, the HOI experts' clip packs (and largetable's held-out one), two object folders and their convex hulls.
 # FULL_CLIPS: the full-body run's clips (gpu_session.sh's default); their pack is its FULL_CORPUS (5.9 MiB)
 FULL_CLIPS ?= deepmimic_run,deepmimic_jump,kick,dance,jump,dataset-1_run,largetable
 gpu-carry: gpu-wheels planner-pack
@@ -128,5 +128,7 @@ gpu-carry: gpu-wheels planner-pack
 	$(BIN)/python experiments/bench_plan.py --save-prior .devcarry/planner/prior_largetable_carry.npz
 	$(BIN)/python experiments/train_expert.py pack-hoi --object largetable --out .devcarry/expert/hoi_largetable.npz
 	$(BIN)/python experiments/train_expert.py pack-hoi --object smallbox --out .devcarry/expert/hoi_smallbox.npz
+	$(BIN)/python experiments/train_expert.py pack-hoi --object largetable --split holdout \
+	  --out .devcarry/expert/hoi_largetable_holdout.npz
 	$(BIN)/python experiments/train_planner.py pack --corpus .devcarry/planner/corpus.npz --clips $(FULL_CLIPS) \
 	  --out .devcarry/planner_full/corpus.npz

@@ -100,10 +100,26 @@ def _eval_clips(args) -> list:
             if missing:
                 raise ValueError(f"clips {missing} are not in {args.pack or args.corpus}")
             clips = [c for c in clips if c.name in set(args.clips)]
+        if args.include:  # the name parts of train_expert.py --clips
+            parts = [w for w in args.include.split(",") if w]
+            clips = [c for c in clips if any(w in c.name for w in parts)]
+            if not clips:
+                raise ValueError(f"no clip of {args.pack or args.corpus} matches --include {args.include}")
         return clips
+    if args.include or args.trained_clips:
+        raise ValueError("--include and --trained-clips select from --pack or --corpus clips; give one")
     if not args.clips:
         raise ValueError("name --clips, or take them from --pack or --corpus")
     return [load_named_clip(n) for n in args.clips]
+
+
+def _trained_clips(clips: list, manifest: dict, path) -> list:
+    """eval-expert --trained-clips: the clips among these that the checkpoint trained on (manifest `clips`)."""
+    trained = set(manifest.get("clips", []))
+    kept = [c for c in clips if c.name in trained]
+    if not kept:
+        raise ValueError(f"none of the selected clips is among the {len(trained)} that {path} trained on")
+    return kept
 
 
 def load_named_clip(name: str):
@@ -212,6 +228,8 @@ def _eval_expert(args) -> int:
         raise ValueError(f"--checkpoint {args.checkpoint} needs --expert full_body or hoi (pd has no weights)")
     if args.trace and args.backend != "c":
         raise ValueError(f"--trace {args.trace} needs --backend c (got {args.backend})")
+    if args.trained_clips and args.expert == "pd":
+        raise ValueError("--trained-clips needs --expert full_body or hoi (pd has no checkpoint)")
     import dataclasses
     from pathlib import Path
 
@@ -231,11 +249,6 @@ def _eval_expert(args) -> int:
     )
 
     clips = _eval_clips(args)
-    if args.reference_lift:
-        from hoijax.data.clip import lift
-
-        clips = [lift(c, args.reference_lift) for c in clips]
-    clips = start_crops(clips, args.starts)
     offsets = fitted_skeleton().offsets
     info: dict = {"expert": args.expert, "hands": args.hands, "backend": args.backend, "starts": args.starts,
                   "reference_lift": args.reference_lift}
@@ -257,6 +270,13 @@ def _eval_expert(args) -> int:
         action = manifest.get("action", "absolute")
         info |= {"checkpoint": str(path), "ppo_updates": manifest["ppo_updates"],
                  "env_steps": manifest["env_steps"], "action": action}
+        if args.trained_clips:
+            clips = _trained_clips(clips, manifest, path)
+    if args.reference_lift:
+        from hoijax.data.clip import lift
+
+        clips = [lift(c, args.reference_lift) for c in clips]
+    clips = start_crops(clips, args.starts)
     if args.expert == "pd" and args.backend == "c" and obj is None:
         scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
         m = build_model(None, scene)
@@ -384,6 +404,11 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--pack", default=None, help="take the clips from a clip pack (train_expert.py pack-hoi)")
     ev.add_argument("--corpus", default=None, help="take the clips from a planner corpus pack's dynamic clips")
     ev.add_argument("--split", default="train", choices=["train", "holdout"], help="the --corpus split")
+    ev.add_argument("--include", default=None, metavar="PARTS",
+                    help="with --pack/--corpus: only clips whose name contains one of these comma-separated parts "
+                         "(as train_expert.py --clips)")
+    ev.add_argument("--trained-clips", action="store_true",
+                    help="with --pack/--corpus: only the clips the checkpoint trained on (its manifest's clips)")
     ev.add_argument("--hands", default="articulated", choices=["articulated", "rigid"])
     ev.add_argument("--checkpoint", default=None,
                     help="expert folder (default: data/checkpoints/expert_full_body[_cpu] or "

@@ -86,6 +86,31 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
 
 
 
+def test_eval_expert_selects_clips_by_name_part_and_by_what_the_checkpoint_trained_on(tmp_path, capsys):
+    import shutil
+
+    pack = _stand_and_fly_pack(tmp_path, 20)
+    assert main(["eval-expert", "--pack", str(pack), "--include", "ly,nothing", "--json"]) == 0
+    assert [r["clip"] for r in json.loads(capsys.readouterr().out)["per_clip"]] == ["fly"]
+    assert main(["eval-expert", "--pack", str(pack), "--include", "walk"]) == 2
+    assert "no clip of" in capsys.readouterr().err
+    assert main(["eval-expert", "--clips", "deepmimic_run", "--include", "run"]) == 2
+    assert "select from --pack or --corpus" in capsys.readouterr().err
+    assert main(["eval-expert", "--pack", str(pack), "--trained-clips"]) == 2
+    assert "needs --expert full_body or hoi" in capsys.readouterr().err
+    # a shipped expert whose manifest says it trained on 'stand' alone: only 'stand' plays
+    ckpt = tmp_path / "expert"
+    shutil.copytree("data/checkpoints/expert_full_body_cpu", ckpt)
+    manifest = json.loads((ckpt / "manifest.json").read_text())
+    (ckpt / "manifest.json").write_text(json.dumps({**manifest, "clips": ["stand", "walk"]}))
+    args = ["eval-expert", "--expert", "full_body", "--hands", "rigid", "--checkpoint", str(ckpt),
+            "--pack", str(pack)]
+    assert main([*args, "--trained-clips", "--json"]) == 0
+    assert [r["clip"] for r in json.loads(capsys.readouterr().out)["per_clip"]] == ["stand"]
+    assert main([*args, "--include", "fly", "--trained-clips"]) == 2
+    assert "none of the selected clips is among the 2" in capsys.readouterr().err
+
+
 def test_eval_expert_traces_every_step_of_every_clip(tmp_path, capsys):
     pack = _stand_and_fly_pack(tmp_path, 45)
     trace = tmp_path / "out" / "trace.jsonl"
