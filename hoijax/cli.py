@@ -228,6 +228,10 @@ def _eval_expert(args) -> int:
         raise ValueError(f"--checkpoint {args.checkpoint} needs --expert full_body or hoi (pd has no weights)")
     if args.trace and args.backend != "c":
         raise ValueError(f"--trace {args.trace} needs --backend c (got {args.backend})")
+    if args.repeats < 1:
+        raise ValueError(f"--repeats {args.repeats}: expected 1 or more")
+    if args.repeats > 1 and not args.repeat_lift > 0:
+        raise ValueError(f"--repeat-lift {args.repeat_lift}: expected a positive lift (metres) for --repeats")
     if args.trained_clips and args.expert == "pd":
         raise ValueError("--trained-clips needs --expert full_body or hoi (pd has no checkpoint)")
     import dataclasses
@@ -244,6 +248,7 @@ def _eval_expert(args) -> int:
         ClipResult,
         evaluate_clip,
         pd_tracking,
+        repeat_band,
         start_crops,
         summarize,
     )
@@ -272,41 +277,49 @@ def _eval_expert(args) -> int:
                  "env_steps": manifest["env_steps"], "action": action}
         if args.trained_clips:
             clips = _trained_clips(clips, manifest, path)
-    if args.reference_lift:
-        from hoijax.data.clip import lift
+    from hoijax.data.clip import lift
 
-        clips = [lift(c, args.reference_lift) for c in clips]
-    clips = start_crops(clips, args.starts)
-    if args.expert == "pd" and args.backend == "c" and obj is None:
-        scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
-        m = build_model(None, scene)
-        rule = PHC_RULE
-        traces = [[] for _ in clips]
-        results = [evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
-                   for c, t in zip(clips, traces, strict=True)]
-    else:
+    base = start_crops(clips, args.starts)
+    lifts = [args.reference_lift + k * args.repeat_lift for k in range(args.repeats)]
+    built: dict = {}  # the MuJoCo C path's env and controller, built for the first repeat and kept
+
+    def play(clips):
+        """Every clip once: (results, traces, rule); traces only with --trace."""
+        traces = [[] if args.trace else None for _ in clips]
+        if args.expert == "pd" and args.backend == "c" and obj is None:
+            scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
+            m = built.setdefault("pd_model", build_model(None, scene))
+            return ([evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
+                     for c, t in zip(clips, traces, strict=True)], traces, PHC_RULE)
         from hoijax.data.library import build_library
         from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act, mjx_policy_act, policy_controller
         from hoijax.train.expert import make_env, make_hoi_env
 
-        batched = args.backend in ("mjx", "warp")  # every run at once, vmapped
-        lib = build_library(clips if batched else clips[:1], offsets)
-        impl = ("warp", len(clips)) if args.backend == "warp" else ("jax", 1)
-        if args.expert == "hoi" or (args.expert == "pd" and obj is not None):
-            env = make_hoi_env(lib, obj, action, 0.0, None, *impl)
-            rule, pts = HOI_RULE, np.asarray(env.object_points)
-            info["hands"] = "articulated"  # the HOI scene's
-        else:
-            env = make_env(lib, args.hands, action, 0.0, None, *impl)
-            rule, pts = PHC_RULE, None
+        batched = args.backend in ("mjx", "warp")  # every run at once, vmapped; the env holds the clips
+        if batched or not built:
+            lib = build_library(clips if batched else clips[:1], offsets)
+            impl = ("warp", len(clips)) if args.backend == "warp" else ("jax", 1)
+            if args.expert == "hoi" or (args.expert == "pd" and obj is not None):
+                env = make_hoi_env(lib, obj, action, 0.0, None, *impl)
+                rule, pts = HOI_RULE, np.asarray(env.object_points)
+                info["hands"] = "articulated"  # the HOI scene's
+            else:
+                env = make_env(lib, args.hands, action, 0.0, None, *impl)
+                rule, pts = PHC_RULE, None
+            ctl = (None if batched else pd_tracking if policy is None
+                   else policy_controller(env, pcfg, policy, norm))
+            built.update(env=env, rule=rule, pts=pts, ctl=ctl)
+        env, rule, pts = built["env"], built["rule"], built["pts"]
         if batched:
             act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)
-            results = evaluate_mjx(env, act, rule, pts)
-        else:
-            ctl = pd_tracking if policy is None else policy_controller(env, pcfg, policy, norm)
-            traces = [[] for _ in clips]
-            results = [evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule, object_points=pts,
-                                     trace=t) for c, t in zip(clips, traces, strict=True)]
+            return evaluate_mjx(env, act, rule, pts), traces, rule
+        results = [evaluate_clip(env.mj_model, c, offsets, built["ctl"], env.n_substeps, rule=rule,
+                                 object_points=pts, trace=t) for c, t in zip(clips, traces, strict=True)]
+        return results, traces, rule
+
+    runs = [play([lift(c, dz) for c in base] if dz else base) for dz in lifts]
+    results, traces, rule = runs[0]
+    clips = base
     info["rule"] = "intermimic+object" if rule is HOI_RULE else "phc"
     if args.trace:
         _write_trace(Path(args.trace), [(c.name, t) for c, t in zip(clips, traces, strict=True)])
@@ -318,6 +331,10 @@ def _eval_expert(args) -> int:
                   f"(root-relative {r.mpjpe_local_mm:.1f}), tracked {r.duration_s:.2f} s"
                   + (f", failed on {r.failure}" if r.failure else ""))
     summary = summarize([ClipResult(**row) for row in rows])
+    if args.repeats > 1:
+        summary |= repeat_band(lifts, [r[0] for r in runs])
+        for row, frac in zip(rows, summary.pop("success_fraction"), strict=True):
+            row["success_fraction"] = frac
     print(json.dumps({**info, **summary, "per_clip": rows}, indent=1) if args.json else json.dumps(summary))
     return 0
 
@@ -422,6 +439,11 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--reference-lift", type=float, default=0.0, metavar="M",
                     help="shift every clip (body, object and start state) up by M metres: how much a reference "
                          "off the floor costs (a plan's never sits exactly on it)")
+    ev.add_argument("--repeats", type=int, default=1, metavar="K",
+                    help="play everything K times, the k-th with every clip lifted k x --repeat-lift more: the "
+                         "success rate's spread under sub-millimetre changes (headline and --trace: the first)")
+    ev.add_argument("--repeat-lift", type=float, default=1e-4, metavar="M",
+                    help="the extra lift of each --repeats repeat (default 1e-4 m: 0.1 mm)")
     ev.add_argument("--json", action="store_true")
     ev.add_argument("--trace", default=None, metavar="FILE.jsonl",
                     help="with --backend c: write one JSON line per control step of every clip (body errors, the "

@@ -86,6 +86,26 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
 
 
 
+def test_eval_expert_repeats_lift_each_repeat_and_report_the_spread(tmp_path, capsys):
+    pack = _stand_and_fly_pack(tmp_path, 45)
+    base = ["eval-expert", "--pack", str(pack), "--clips", "stand", "--starts", "2", "--json"]
+    assert main(base) == 0
+    plain = json.loads(capsys.readouterr().out)
+    # repeat 0 as given, repeat 1 with 0.3 m more: standing, then the drop of the --reference-lift 0.3 case
+    assert main([*base, "--repeats", "2", "--repeat-lift", "0.3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["reference_lift"] for r in out["repeats"]] == [0.0, 0.3]
+    assert [r["success_rate"] for r in out["repeats"]] == [1.0, 0.0]
+    assert out["success_rate_range"] == [0.0, 1.0] and out["success_rate_mean"] == 0.5
+    assert [r["success_fraction"] for r in out["per_clip"]] == [0.5, 0.5]
+    assert out["success_rate"] == plain["success_rate"]  # the headline is the first repeat's
+    assert [r["mpjpe_mm"] for r in out["per_clip"]] == [r["mpjpe_mm"] for r in plain["per_clip"]]
+    assert main([*base, "--repeats", "0"]) == 2
+    assert "--repeats 0" in capsys.readouterr().err
+    assert main([*base, "--repeats", "2", "--repeat-lift", "0"]) == 2
+    assert "--repeat-lift 0.0" in capsys.readouterr().err
+
+
 def test_eval_expert_selects_clips_by_name_part_and_by_what_the_checkpoint_trained_on(tmp_path, capsys):
     import shutil
 

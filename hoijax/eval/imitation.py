@@ -366,6 +366,21 @@ def successes_by_start(results: list[ClipResult]) -> list[list[int]] | None:
     return out
 
 
+def repeat_band(lifts: list[float], runs: list[list[ClipResult]]) -> dict:
+    """The spread of a set of results under repeats (eval-expert --repeats; runs[k][i]: clip i in repeat k, played
+    with every clip lifted lifts[k]): each repeat's success rate and MPJPE, the rates' range and mean, and per clip
+    the share of repeats it completed."""
+    names = [r.clip for r in runs[0]]
+    if len(lifts) != len(runs) or any([r.clip for r in rs] != names for rs in runs):
+        raise ValueError("repeat_band: every repeat must play the same clips in the same order, one per lift")
+    rates = [float(np.mean([r.success for r in rs])) for rs in runs]
+    return {"repeats": [{"reference_lift": float(dz), "success_rate": rate,
+                         "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in rs]))}
+                        for dz, rate, rs in zip(lifts, rates, runs, strict=True)],
+            "success_rate_range": [min(rates), max(rates)], "success_rate_mean": float(np.mean(rates)),
+            "success_fraction": [float(np.mean([rs[i].success for rs in runs])) for i in range(len(names))]}
+
+
 def summarize(results: list[ClipResult]) -> dict:
     """The headline figures of a set of clip results, with how many failed by each criterion (and, for
     start crops, the successes by start index)."""
