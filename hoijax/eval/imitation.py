@@ -374,7 +374,7 @@ def repeat_band(lifts: list[float], runs: list[list[ClipResult]]) -> dict:
     if len(lifts) != len(runs) or any([r.clip for r in rs] != names for rs in runs):
         raise ValueError("repeat_band: every repeat must play the same clips in the same order, one per lift")
     rates = [float(np.mean([r.success for r in rs])) for rs in runs]
-    return {"repeats": [{"reference_lift": float(dz), "success_rate": rate,
+    return {"repeats": [{"reference_lift": round(float(dz), 9), "success_rate": rate,
                          "mpjpe_mm": float(np.nanmean([r.mpjpe_mm for r in rs]))}
                         for dz, rate, rs in zip(lifts, rates, runs, strict=True)],
             "success_rate_range": [min(rates), max(rates)], "success_rate_mean": float(np.mean(rates)),
