@@ -288,7 +288,9 @@ def _eval_expert(args) -> int:
         traces = [[] if args.trace else None for _ in clips]
         if args.expert == "pd" and args.backend == "c" and obj is None:
             scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
-            m = built.setdefault("pd_model", build_model(None, scene))
+            if "pd_model" not in built:
+                built["pd_model"] = build_model(None, scene)
+            m = built["pd_model"]
             return ([evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
                      for c, t in zip(clips, traces, strict=True)], traces, PHC_RULE)
         from hoijax.data.library import build_library
