@@ -281,47 +281,49 @@ def _eval_expert(args) -> int:
 
     base = start_crops(clips, args.starts)
     lifts = [args.reference_lift + k * args.repeat_lift for k in range(args.repeats)]
-    built: dict = {}  # the MuJoCo C path's env and controller, built for the first repeat and kept
 
-    def play(clips):
-        """Every clip once: (results, traces, rule); traces only with --trace."""
-        traces = [[] if args.trace else None for _ in clips]
+    def player():
+        """play(clips, traces) -> (results, rule) for this expert and backend. The MuJoCo C model and controller
+        are built once; a batched env (MJX, Warp) holds its clips, so it is built for each play."""
         if args.expert == "pd" and args.backend == "c" and obj is None:
             scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
-            if "pd_model" not in built:
-                built["pd_model"] = build_model(None, scene)
-            m = built["pd_model"]
-            return ([evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
-                     for c, t in zip(clips, traces, strict=True)], traces, PHC_RULE)
+            m = build_model(None, scene)
+            return lambda clips, traces: ([evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
+                                           for c, t in zip(clips, traces, strict=True)], PHC_RULE)
         from hoijax.data.library import build_library
         from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act, mjx_policy_act, policy_controller
         from hoijax.train.expert import make_env, make_hoi_env
 
-        batched = args.backend in ("mjx", "warp")  # every run at once, vmapped; the env holds the clips
-        if batched or not built:
+        batched = args.backend in ("mjx", "warp")  # every run at once, vmapped
+
+        def make(clips):
             lib = build_library(clips if batched else clips[:1], offsets)
             impl = ("warp", len(clips)) if args.backend == "warp" else ("jax", 1)
             if args.expert == "hoi" or (args.expert == "pd" and obj is not None):
-                env = make_hoi_env(lib, obj, action, 0.0, None, *impl)
-                rule, pts = HOI_RULE, np.asarray(env.object_points)
                 info["hands"] = "articulated"  # the HOI scene's
-            else:
-                env = make_env(lib, args.hands, action, 0.0, None, *impl)
-                rule, pts = PHC_RULE, None
-            ctl = (None if batched else pd_tracking if policy is None
-                   else policy_controller(env, pcfg, policy, norm))
-            built.update(env=env, rule=rule, pts=pts, ctl=ctl)
-        env, rule, pts = built["env"], built["rule"], built["pts"]
+                env = make_hoi_env(lib, obj, action, 0.0, None, *impl)
+                return env, HOI_RULE, np.asarray(env.object_points)
+            return make_env(lib, args.hands, action, 0.0, None, *impl), PHC_RULE, None
+
         if batched:
             act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)
-            return evaluate_mjx(env, act, rule, pts), traces, rule
-        results = [evaluate_clip(env.mj_model, c, offsets, built["ctl"], env.n_substeps, rule=rule,
-                                 object_points=pts, trace=t) for c, t in zip(clips, traces, strict=True)]
-        return results, traces, rule
 
-    runs = [play([lift(c, dz) for c in base] if dz else base) for dz in lifts]
-    results, traces, rule = runs[0]
-    clips = base
+            def play_batched(clips, traces):
+                env, rule, pts = make(clips)
+                return evaluate_mjx(env, act, rule, pts), rule
+
+            return play_batched
+        env, rule, pts = make(base)
+        ctl = pd_tracking if policy is None else policy_controller(env, pcfg, policy, norm)
+        return lambda clips, traces: ([evaluate_clip(env.mj_model, c, offsets, ctl, env.n_substeps, rule=rule,
+                                                     object_points=pts, trace=t)
+                                       for c, t in zip(clips, traces, strict=True)], rule)
+
+    play = player()
+    traces = [[] if args.trace else None for _ in base]  # only the first play is traced
+    plays = [play([lift(c, dz) for c in base] if dz else base, traces if k == 0 else [None] * len(base))
+             for k, dz in enumerate(lifts)]
+    (results, rule), clips = plays[0], base
     info["rule"] = "intermimic+object" if rule is HOI_RULE else "phc"
     if args.trace:
         _write_trace(Path(args.trace), [(c.name, t) for c, t in zip(clips, traces, strict=True)])
@@ -334,7 +336,7 @@ def _eval_expert(args) -> int:
                   + (f", failed on {r.failure}" if r.failure else ""))
     summary = summarize([ClipResult(**row) for row in rows])
     if args.repeats > 1:
-        summary |= repeat_band(lifts, [r[0] for r in runs])
+        summary |= repeat_band(lifts, [r for r, _ in plays])
         for row, frac in zip(rows, summary.pop("success_fraction"), strict=True):
             row["success_fraction"] = frac
     print(json.dumps({**info, **summary, "per_clip": rows}, indent=1) if args.json else json.dumps(summary))
