@@ -71,7 +71,7 @@ def test_object_rule_on_a_real_hoi_clip(data_root):
     from hoijax.data.clip import crop
     from hoijax.eval.imitation import HOI_RULE, SuccessRule, object_reference_state
 
-    clip = crop(omomo.load_clips(["sub2_largetable_000"], root=data_root)[0], 60, 150)
+    clip = crop(omomo.load_clips(["sub2_largetable_000"], root=data_root)[0], 57, 147)  # 60-150 before the landing cut
     m = build_model("largetable")
     pts = load_object("largetable", data_root).surface_points
     import mujoco
@@ -90,7 +90,7 @@ def test_object_rule_on_a_real_hoi_clip(data_root):
     worst = {"object": "object_err_m", "body": "body_err_mean_m"}[r.failure]
     bound = {"object": HOI_RULE.max_object_error, "body": HOI_RULE.max_body_error}[r.failure]
     assert trace[-1][worst] > bound and all(t[worst] <= bound for t in trace[:-1])
-    # the reference holds the table in both hands at frame 60: both push on it when the clip begins
+    # the reference holds the table in both hands at frame 57: both push on it when the clip begins
     f = trace[0]["contact_force_N"]
     assert f["L_hand"] > 10.0 and f["R_hand"] > 10.0 and min(f.values()) >= 0.0
     np.testing.assert_allclose(trace[0]["object_pos_ref"], np.asarray(clip.object_pos[1]), atol=1e-4)

@@ -34,7 +34,9 @@ def test_pt_clip_equals_bundle_clip(raw, tmp_path):
     assert omomo.is_placeholder_row(raw[0])  # the retargeted set's row 0, kept in its .pt files too
     c = omomo.load_pt_clip(_save(tmp_path / f"{CLIP}.pt", torch.from_numpy(raw)))
     _assert_same_clip(c, ref)
-    assert c.num_frames == len(raw) - 1 and c.object_name == "largetable" and c.text != ""
+    landed = omomo.landing_row(raw[1:, 162:318].reshape(-1, 52, 3))
+    assert landed > 0 and c.num_frames == len(raw) - 1 - landed  # the placeholder and the fall onto the floor
+    assert c.object_name == "largetable" and c.text != ""
     # a dict holding the tensor reads the same
     d = omomo.load_pt_clip(_save(tmp_path / f"{CLIP}.pt", {"hoi_data": torch.from_numpy(raw), "fps": 30}))
     _assert_same_clip(d, ref)
@@ -42,8 +44,8 @@ def test_pt_clip_equals_bundle_clip(raw, tmp_path):
 
 def test_drop_first_is_automatic_and_overridable(raw, tmp_path):
     f = _save(tmp_path / f"{CLIP}.pt", torch.from_numpy(raw[1:]))  # a source-set clip: no placeholder
-    assert omomo.load_pt_clip(f).num_frames == len(raw) - 1
-    assert omomo.load_pt_clip(f, drop_first=True).num_frames == len(raw) - 2
+    assert omomo.load_pt_clip(f).num_frames == len(raw) - 1  # kept whole: no placeholder, so no landing cut
+    assert omomo.load_pt_clip(f, drop_first=True, land=False).num_frames == len(raw) - 2
     with pytest.raises(ValueError, match=rf"clip {CLIP}: root quaternion not unit \(\|q\|=0.0000\) in row 0"):
         omomo.load_pt_clip(_save(tmp_path / f"{CLIP}.pt", torch.from_numpy(raw)), drop_first=False)
 

@@ -75,11 +75,54 @@ def test_rotvec_to_xyz_hinges_by_hand():
 def test_loader_drops_placeholder_row_and_flags_bad_rows(data_root):
     raw = np.load(data_root / "omomo/OMOMO_retarget_all.npz")["sub2_largetable_000"]
     assert np.all(raw[0, 321:325] == 0)  # the placeholder row
-    c = load_bundle(names=["sub2_largetable_000"])["sub2_largetable_000"]
+    c = load_bundle(names=["sub2_largetable_000"], land=False)["sub2_largetable_000"]
     assert len(c["dof"]) == len(raw) - 1
+    np.testing.assert_array_equal(c["root_pos"], raw[1:, 0:3])
     from hoijax.data.omomo import parse_rows
 
     bad = raw.copy()
     bad[5, 100] = np.nan
     with pytest.raises(ValueError, match="clip x: non-finite values in row 5"):
         parse_rows("x", bad)
+
+
+def test_landing_row_by_hand():
+    """A body 9, 5 and 2.5 cm above its floor level for three rows, then on it: landed at row 3 (2 cm tolerance);
+    one that starts on the floor, or never comes within the tolerance in the rows searched, is kept whole."""
+    from hoijax.data.omomo import landing_row
+
+    lowest = np.array([0.09, 0.05, 0.025, 0.01, 0.0, 0.005] + [0.002] * 10)
+    body = np.zeros((len(lowest), 52, 3))
+    body[:, :, 2] = lowest[:, None] + np.linspace(0.0, 1.5, 52)  # the other bodies higher up
+    assert landing_row(body) == 3
+    assert landing_row(body[3:]) == 0
+    assert landing_row(body, search=3) == 0
+
+
+def test_retargeted_clips_begin_landed(data_root):
+    """The retargeted set's first rows fall onto the floor (lowest body 4-14 cm up); the loader starts each clip
+    where its body has landed: every clip's first frame has its lowest body within 2 cm of its floor level, the
+    rows it drops are the file's rows 1..k (nothing else moves), and the source set is kept whole."""
+    from hoijax.data.omomo import LANDING_TOL
+
+    path = data_root / "omomo/OMOMO_retarget_all.npz"
+    with np.load(path) as z:
+        names = sorted(z.files)
+        raw = {n: z[n] for n in names}
+    landed = load_bundle(path)
+    dropped = []
+    for n in names:
+        c, r = landed[n], raw[n]
+        floor = np.median(r[1:, 162:318].reshape(-1, 52, 3)[..., 2].min(-1))  # the clip's floor level
+        assert c["body_pos_stored"][0, :, 2].min() <= floor + LANDING_TOL, n
+        k = len(r) - 1 - len(c["root_pos"])
+        np.testing.assert_array_equal(c["root_pos"], r[1 + k:, 0:3], err_msg=n)
+        dropped.append(k)
+        if k:  # what was dropped was in the air
+            assert r[1:1 + k, 162:318].reshape(k, 52, 3)[..., 2].min() > floor + LANDING_TOL, n
+    assert len(dropped) == 51 and min(dropped) >= 1 and max(dropped) <= 8 and np.median(dropped) == 3
+    src = data_root / "omomo/OMOMO_all.npz"
+    if src.exists():
+        with np.load(src) as z:
+            n = sorted(z.files)[0]
+            assert len(load_bundle(src, [n], drop_first=False)[n]["root_pos"]) == len(z[n])

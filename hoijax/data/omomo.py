@@ -11,8 +11,10 @@ turns each rotation vector into that hinge triple (`rotvec_to_xyz_hinges`). Read
 put the wrists 7-9 cm and the fingers 5-15 cm from the file's own body positions (columns 162:318) and so
 off the object they hold; converted, forward kinematics gives those positions back to float precision.
 `OMOMO_retarget_all` has a placeholder row 0 in every clip (root and object quaternions all zero): dropped.
-InterMimic also ships each clip as its own torch file (`sub2_largetable_000.pt`, the same (T, 591) tensor);
-its loader drops row 0 of the retargeted set (`startk=1`) and keeps it for the source set.
+Its next rows are the retarget settling onto the floor: in all 51 clips the lowest body starts 4-14 cm up (median
+8 cm) and lands 1-8 rows later (2-4 in 47 clips), the root 2-18 cm lower by then (median 8 cm), while the source
+set `OMOMO_all` starts on the floor. No body standing on the floor can track that start, so the loader drops
+those rows too (`landing_row`): a retargeted clip begins where its body has landed.
 """
 
 from __future__ import annotations
@@ -42,9 +44,24 @@ def rotvec_to_xyz_hinges(rotvec: np.ndarray) -> np.ndarray:
     return rot.continuous_xyz_hinges(hinges, start=np.zeros_like(hinges[0])).reshape(T, -1)
 
 
-def parse_rows(name: str, rows: np.ndarray, drop_first: bool = True) -> dict[str, np.ndarray]:
+LANDING_TOL = 0.02  # m above the clip's floor level (the median of its lowest body) that counts as landed
+LANDING_SEARCH = 15  # rows (0.5 s) searched for the landing; a clip not landed by then is kept whole
+
+
+def landing_row(body_pos: np.ndarray, tol: float = LANDING_TOL, search: int = LANDING_SEARCH) -> int:
+    """The first row whose lowest body is within `tol` of the clip's floor level (the median over rows of the
+    lowest body's height): the rows before are the retargeted set's fall onto the floor. 0 when the clip
+    starts landed or does not land within `search` rows."""
+    lowest = np.asarray(body_pos)[..., 2].min(-1)
+    hits = np.nonzero(lowest[:search] <= np.median(lowest) + tol)[0]
+    return int(hits[0]) if hits.size else 0
+
+
+def parse_rows(name: str, rows: np.ndarray, drop_first: bool = True,
+               land: bool | None = None) -> dict[str, np.ndarray]:
     """One clip's (T, 591) rows -> named arrays; checks every row kept (finite, unit quaternions).
-    `dof` are hoijax hinge angles; `dof_rotvec` the file's per-joint rotation vectors."""
+    `dof` are hoijax hinge angles; `dof_rotvec` the file's per-joint rotation vectors. `land` (default: as
+    `drop_first`, i.e. for the retargeted set) also drops the rows before `landing_row`."""
     if rows.ndim != 2 or rows.shape[1] != 591:
         raise ValueError(f"clip {name}: expected (T, 591) rows, got {rows.shape}")
     if drop_first:
@@ -59,6 +76,8 @@ def parse_rows(name: str, rows: np.ndarray, drop_first: bool = True) -> dict[str
         if off.size:
             raise ValueError(f"clip {name}: {label} quaternion not unit (|q|={n[off[0]]:.4f}) in row "
                              f"{int(off[0]) + drop_first}")
+    if drop_first if land is None else land:
+        rows = rows[landing_row(rows[:, 162:318].reshape(len(rows), 52, 3)):]
     return {
         "root_pos": rows[:, 0:3], "root_quat": _wxyz(rows[:, 3:7]), "dof": rotvec_to_xyz_hinges(rows[:, 9:162]),
         "dof_rotvec": rows[:, 9:162],
@@ -76,16 +95,16 @@ def bundle_path(root: Path | None = None) -> Path:
     return path
 
 
-def load_bundle(path: Path | None = None, names: list[str] | None = None,
-                drop_first: bool = True) -> dict[str, dict[str, np.ndarray]]:
-    """Clips of an OMOMO .npz bundle by name (all, or those in `names`)."""
+def load_bundle(path: Path | None = None, names: list[str] | None = None, drop_first: bool = True,
+                land: bool | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """Clips of an OMOMO .npz bundle by name (all, or those in `names`); `drop_first` and `land` as `parse_rows`."""
     path = path or bundle_path()
     with np.load(path) as d:
         keys = sorted(d.files) if names is None else list(names)
         missing = [k for k in keys if k not in d.files]
         if missing:
             raise KeyError(f"{path} has no clip(s) {missing}")
-        return {k: parse_rows(k, d[k], drop_first) for k in keys}
+        return {k: parse_rows(k, d[k], drop_first, land) for k in keys}
 
 
 TEXTS_JSON = Path("omomo") / "omomo_text_annotations.json"
@@ -147,17 +166,19 @@ def read_pt_rows(path: Path) -> np.ndarray:
     return obj.detach().cpu().numpy()
 
 
-def load_pt_clip(path: Path, drop_first: bool | None = None, texts: dict[str, str] | None = None):
+def load_pt_clip(path: Path, drop_first: bool | None = None, texts: dict[str, str] | None = None,
+                 land: bool | None = None):
     """One InterMimic per-clip .pt as a MotionClip (same checks as the bundles).
 
     drop_first: None drops row 0 only where it is the retargeted set's placeholder; True/False force it.
+    land: as `parse_rows` (default: with drop_first, the rows before the body lands go too).
     texts: {clip name: sentence}; defaults to load_texts() (the clip name is the file stem).
     """
     path = Path(path)
     rows = read_pt_rows(path)
     if drop_first is None:
         drop_first = rows.ndim == 2 and rows.shape[1] == 591 and len(rows) > 0 and is_placeholder_row(rows[0])
-    p = parse_rows(path.stem, rows, drop_first)
+    p = parse_rows(path.stem, rows, drop_first, land)
     return _to_clip(path.stem, p, load_texts() if texts is None else texts)
 
 

@@ -32,12 +32,13 @@ from hoijax.data.clip import MotionClip, mirror
 from hoijax.data.procedural import PRIOR_VERSION
 from hoijax.planning import representation as rep
 
+# 7: OMOMO retargeted clips begin where the body has landed (data/omomo.py landing_row), not 4-14 cm in the air
 # 6: floor_feet picks the toe bend over the whole clip (Viterbi, retarget._smooth_toe_choice), not frame by frame
 # 5: OMOMO's dof columns read as per-joint rotation vectors and turned into hinge triples (data/omomo.py);
 #    4 was the close_loop trial of session 18 (docs/EXPERTS.md), never the default
 # 3: joints resampled as rotations (slerp), not as hinge angles
 # 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
-LOADER_VERSION = "6"
+LOADER_VERSION = "7"
 CACHE = Path(__file__).resolve().parents[2] / "data" / "cache" / "planner"
 
 
