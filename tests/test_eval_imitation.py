@@ -71,7 +71,8 @@ def test_object_rule_on_a_real_hoi_clip(data_root):
     from hoijax.data.clip import crop
     from hoijax.eval.imitation import HOI_RULE, SuccessRule, object_reference_state
 
-    clip = crop(omomo.load_clips(["sub2_largetable_000"], root=data_root)[0], 57, 147)  # 60-150 before the landing cut
+    # frames 57-147: 60-150 before the loader's landing cut
+    clip = crop(omomo.load_clips(["sub2_largetable_000"], root=data_root)[0], 57, 147)
     m = build_model("largetable")
     pts = load_object("largetable", data_root).surface_points
     import mujoco

@@ -97,7 +97,7 @@ def bundle_path(root: Path | None = None) -> Path:
 
 def load_bundle(path: Path | None = None, names: list[str] | None = None, drop_first: bool = True,
                 land: bool | None = None) -> dict[str, dict[str, np.ndarray]]:
-    """Clips of an OMOMO .npz bundle by name (all, or those in `names`); `drop_first` and `land` as `parse_rows`."""
+    """Clips of an OMOMO .npz bundle by name (all, or those in `names`); `drop_first`, `land`: see `parse_rows`."""
     path = path or bundle_path()
     with np.load(path) as d:
         keys = sorted(d.files) if names is None else list(names)
