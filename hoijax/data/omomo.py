@@ -15,6 +15,8 @@ Its next rows are the retarget settling onto the floor: in all 51 clips the lowe
 8 cm) and lands 1-8 rows later (2-4 in 47 clips), the root 2-18 cm lower by then (median 8 cm), while the source
 set `OMOMO_all` starts on the floor. No body standing on the floor can track that start, so the loader drops
 those rows too (`landing_row`): a retargeted clip begins where its body has landed.
+InterMimic also ships each clip as its own torch file (`sub2_largetable_000.pt`, the same (T, 591) tensor);
+its loader drops row 0 of the retargeted set (`startk=1`) and keeps it for the source set.
 """
 
 from __future__ import annotations
