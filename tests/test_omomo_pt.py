@@ -35,7 +35,8 @@ def test_pt_clip_equals_bundle_clip(raw, tmp_path):
     c = omomo.load_pt_clip(_save(tmp_path / f"{CLIP}.pt", torch.from_numpy(raw)))
     _assert_same_clip(c, ref)
     landed = omomo.landing_row(raw[1:, 162:318].reshape(-1, 52, 3))
-    assert landed > 0 and c.num_frames == len(raw) - 1 - landed  # the placeholder and the fall onto the floor
+    # dropped: row 0 (all-zero quaternions) and the fall onto the floor
+    assert landed > 0 and c.num_frames == len(raw) - 1 - landed
     assert c.object_name == "largetable" and c.text != ""
     # a dict holding the tensor reads the same
     d = omomo.load_pt_clip(_save(tmp_path / f"{CLIP}.pt", {"hoi_data": torch.from_numpy(raw), "fps": 30}))
@@ -44,7 +45,7 @@ def test_pt_clip_equals_bundle_clip(raw, tmp_path):
 
 def test_drop_first_is_automatic_and_overridable(raw, tmp_path):
     f = _save(tmp_path / f"{CLIP}.pt", torch.from_numpy(raw[1:]))  # a source-set clip: no placeholder
-    assert omomo.load_pt_clip(f).num_frames == len(raw) - 1  # kept whole: no placeholder, so no landing cut
+    assert omomo.load_pt_clip(f).num_frames == len(raw) - 1  # kept whole: a real row 0, so no landing cut
     assert omomo.load_pt_clip(f, drop_first=True, land=False).num_frames == len(raw) - 2
     with pytest.raises(ValueError, match=rf"clip {CLIP}: root quaternion not unit \(\|q\|=0.0000\) in row 0"):
         omomo.load_pt_clip(_save(tmp_path / f"{CLIP}.pt", torch.from_numpy(raw)), drop_first=False)
