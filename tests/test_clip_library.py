@@ -155,3 +155,24 @@ def test_sample_start_draws_the_first_frame_at_its_share():
     assert np.asarray(ts)[~at_zero].std() > 0.2  # the rest stay spread over the clip
     _, all_first = jax.vmap(lambda k: sample_start(lib, k, 0.5, 1.0))(keys[:16])
     assert (np.asarray(all_first) == 0.0).all()
+
+
+def test_expert_clips_leave_out_a_clip_that_starts_on_scenery(tmp_path):
+    # two 40-frame clips of a body walking at 1 m/s: one on the floor, one whose pelvis starts 0.7 m higher (a box)
+    # and comes down over 10 frames, as CMU 01_14 "climbs up and jumps down" does
+    from hoijax.planning.corpus import clip_entries, write_corpus
+    from hoijax.train.expert import clips_from_corpus, starts_raised
+
+    T, off = 40, fitted_skeleton().offsets
+    t = np.arange(T) / 30.0
+    flat = np.stack([t, np.zeros(T), np.full(T, 0.95)], -1)
+    raised = flat.copy()
+    raised[:10, 2] += np.linspace(0.7, 0.0, 10)
+    quat, dof = np.tile([1.0, 0, 0, 0], (T, 1)), np.zeros((T, 153))
+    entries = [e for name, p in (("cmu_walk_flat", flat), ("cmu_walk_raised", raised))
+               for e in clip_entries(C.from_arrays(name, 30.0, p, quat, dof, text="a person walks"), "cmu", off)]
+    path = write_corpus(entries, tmp_path / "corpus.npz", log=lambda *_: None)
+    got = [c.name for c in clips_from_corpus(path, split=None)]
+    assert got == ["cmu_walk_flat", "cmu_walk_flat_mirror"]
+    assert starts_raised(raised[:, 2]) and not starts_raised(flat[:, 2])
+    assert not starts_raised(np.r_[0.95 + 0.29, np.full(9, 0.95)])  # within the 0.3 m tolerance

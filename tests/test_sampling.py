@@ -42,6 +42,7 @@ def test_sampling_file_round_trip(tmp_path):
     h = load_hazard(f, ["b", "a"])
     assert np.isnan(h[0]) and h[1] == pytest.approx(0.1)
     assert load_hazard(f, ["a", "c"]) is None and load_hazard(tmp_path / "none.json", ["a"]) is None
+    np.testing.assert_allclose(load_hazard(f, ["a"]), [0.1])  # a clip since left out ("b") is dropped
     assert not list(tmp_path.glob("*.tmp"))
 
 
@@ -208,6 +209,8 @@ def test_the_trainer_starts_more_often_before_where_a_clip_fails_and_resumes_it(
     cells = load_cell_hazard(tmp_path / SAMPLING_FILE, ["a", "b"], 4)
     np.testing.assert_array_equal(np.isnan(cells[4:]), np.isnan(hb))
     assert load_cell_hazard(tmp_path / SAMPLING_FILE, ["a", "b"], 5) is None
+    np.testing.assert_array_equal(np.isnan(load_cell_hazard(tmp_path / SAMPLING_FILE, ["b"], 4)), np.isnan(hb))
+    assert load_cell_hazard(tmp_path / SAMPLING_FILE, ["b", "c"], 4) is None
     train_expert(tmp_path, env, ["a", "b"], cfg, "toy", updates=4, minutes=None, log=lambda m: None)
     log = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert [r["update"] for r in log] == [1, 2, 3, 4] and "cell_steps" not in log[-1]

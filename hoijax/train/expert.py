@@ -37,6 +37,7 @@ from hoijax.train.ppo import PPOConfig, PPOState, agreed, make_ppo
 BODY_DOF, FINGER_DOF = np.array(names.BODY_DOF), np.array(names.FINGER_DOF)
 DYNAMIC_SOURCES = ("deepmimic", "bandai", "bandai2", "cmu", "omomo")
 SKIP_WORDS = ("getup", "crawl", "roll", "backflip", "cartwheel")  # floor and acrobatic clips: left out
+RAISED_START_M = 0.3  # a clip whose first root is this far above its median root height starts on scenery
 SAMPLING_FILE = "clip_sampling.json"  # per-clip failure rates and weights of a failure-sampling run
 
 
@@ -45,8 +46,17 @@ def split_of(name: str, every: int = 10) -> str:
     return "holdout" if zlib.crc32(name.removesuffix("_mirror").encode()) % every == 0 else "train"
 
 
+def starts_raised(root_z, tol: float = RAISED_START_M) -> bool:
+    """Whether a clip starts on scenery the scene lacks (a box, a step): its first root height is more than tol
+    above its median one (CMU 01_14, "climbs up and jumps down", starts with the pelvis 1.63 m up, median 0.95)."""
+    z = np.asarray(root_z, np.float64)
+    return bool(z[0] - np.median(z) > tol)
+
+
 def clips_from_corpus(path: Path, sources=DYNAMIC_SOURCES, split: str | None = "train", max_frames: int = 600):
-    """MotionClips decoded from corpus features (root integrated, 63 body hinges, relaxed fingers)."""
+    """MotionClips decoded from corpus features (root integrated, 63 body hinges, relaxed fingers). Left out:
+    floor and acrobatic clips (`SKIP_WORDS`) and clips that start on scenery (`starts_raised`), which no policy
+    in a scene of floor only can track."""
     with np.load(path) as z:
         d = {k: z[k] for k in z.files}
     hands = np.asarray(relaxed_hand_dof(), np.float32)
@@ -65,6 +75,8 @@ def clips_from_corpus(path: Path, sources=DYNAMIC_SOURCES, split: str | None = "
         pad = int(np.ceil(n / 128) * 128)  # one compile per 128-frame bucket (decoding is causal: pad at the end)
         f = np.concatenate([f, np.repeat(f[-1:], pad - n, 0)])
         root_pos, root_quat, body_dof, _ = (np.asarray(a)[:n] for a in decode(jp.asarray(f)))
+        if starts_raised(root_pos[:, 2]):
+            continue
         dof = np.zeros((n, 153), np.float32)
         dof[:, BODY_DOF], dof[:, FINGER_DOF] = body_dof, hands
         clips.append(from_arrays(name, 30.0, root_pos, root_quat, dof, text=str(d["texts"][d["text_id"][i]])))

@@ -98,23 +98,25 @@ def save_sampling(path: Path, clip_names: list[str], hazard: np.ndarray | None, 
 
 
 def load_hazard(path: Path, clip_names: list[str]) -> np.ndarray | None:
-    """The saved hazard in `clip_names` order; None without a file or when it holds other clips."""
+    """The saved hazard in `clip_names` order; None without a file or when it lacks one of the clips (clips it
+    holds beyond them, e.g. one the loader has since left out, are dropped)."""
     path = Path(path)
     if not path.exists():
         return None
     rows = json.loads(path.read_text())
-    if set(rows) != set(clip_names):
+    if not set(clip_names) <= set(rows):
         return None
     return np.array([np.nan if rows[n]["hazard"] is None else rows[n]["hazard"] for n in clip_names])
 
 
 def load_cell_hazard(path: Path, clip_names: list[str], time_bins: int) -> np.ndarray | None:
     """The saved per-bin hazards, (N * time_bins,) in `clip_names` order; None without them, or when the
-    file holds other clips or another number of bins."""
+    file lacks one of the clips or holds another number of bins."""
     path = Path(path)
     if not path.exists():
         return None
     rows = json.loads(path.read_text())
-    if set(rows) != set(clip_names) or any(len(rows[n].get("bin_hazard", [])) != time_bins for n in clip_names):
+    if not set(clip_names) <= set(rows) or any(len(rows[n].get("bin_hazard", [])) != time_bins
+                                               for n in clip_names):
         return None
     return np.array([np.nan if x is None else x for n in clip_names for x in rows[n]["bin_hazard"]])
