@@ -151,7 +151,7 @@ def chain_cycles(clip: MotionClip, cycles: int) -> MotionClip:
 
 def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cycles: int = 1,
                    fps: float = 30.0, floor: bool = True, loop_blend: int = 0) -> MotionClip:
-    """humanoid3d_<name>.txt as a clip on our body, resampled to fps, ground-aligned, soles kept above z = 0.
+    """humanoid3d_<name>.txt as a clip on our body, resampled to fps, settled on the floor (`retarget.settle`).
     A wrap clip chained to `cycles` is first closed over its last `loop_blend` source frames (0: not; the
     corpus does not, docs/EXPERTS.md says why)."""
     path = deepmimic_dir(root) / f"humanoid3d_{name}.txt"
@@ -168,5 +168,4 @@ def load_deepmimic(name: str, offsets, table_geoms, root: Path | None = None, cy
                        text=TEXTS.get(name, f"a person does {name.replace('_', ' ')}"))
     if doc.get("Loop") == "wrap" and cycles > 1:
         clip = chain_cycles(close_loop(clip, loop_blend) if loop_blend else clip, cycles)
-    clip = retarget.ground_align(resample(clip, fps), offsets, table_geoms)
-    return floor_feet(clip, offsets, table_geoms) if floor else clip
+    return retarget.settle(resample(clip, fps), offsets, table_geoms, floor)

@@ -115,7 +115,7 @@ def _root_init(targets: np.ndarray, mask: np.ndarray, offsets) -> np.ndarray:
 
 def load_bvh_clip(path, offsets, table_geoms, text: str = "", fps: float = 30.0,
                   max_seconds: float | None = None, floor: bool = True) -> tuple[MotionClip, dict]:
-    """A BVH file as a clip on our body (IK fit) at fps, ground-aligned, soles above z = 0 if floor, + a report."""
+    """A BVH file as a clip on our body (IK fit) at fps, settled on the floor (`retarget.settle`), + a report."""
     path = Path(path)
     targets, mask, src_fps, key = bvh_targets(path, offsets)
     step = max(1, int(round(src_fps / fps)))  # decimate to about fps before IK, resample exactly after
@@ -132,9 +132,7 @@ def load_bvh_clip(path, offsets, table_geoms, text: str = "", fps: float = 30.0,
     rp, rq, dof, err = (np.asarray(a)[:n] for a in (rp, rq, dof, err))
     dof = np.angle(np.exp(1j * dof))
     clip = from_arrays(path.stem, src_fps / step, np.asarray(rp), np.asarray(rq), dof, text=text)
-    clip = retarget.ground_align(resample(clip, fps), offsets, table_geoms)
-    if floor:
-        clip = retarget.floor_feet(clip, offsets, table_geoms)
+    clip = retarget.settle(resample(clip, fps), offsets, table_geoms, floor)
     err = np.asarray(err)
     return clip, {"clip": path.stem, "skeleton": key, "frames": clip.num_frames,
                   "ik_joint_err_mean_cm": round(100 * float(err.mean()), 2),

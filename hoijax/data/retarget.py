@@ -329,3 +329,126 @@ def _move_ankle(P, G, dof, dz, h, k, a, joints) -> tuple[np.ndarray, np.ndarray,
     swap = lambda R: np.swapaxes(R, -1, -2)
     return (_hinges_near(swap(G[:, names.PARENTS[h]]) @ Gh, dof[:, jh:jh + 3]),
             _hinges_near(swap(Gh) @ Gk, dof[:, jk:jk + 3]), _hinges_near(swap(Gk) @ G[:, a], dof[:, ja:ja + 3]))
+
+
+# ---------------------------------------------------------------------------------------------
+# Hovering: a clip off the floor whose centre of mass does not fall (no physics can follow it)
+
+#: Standard gravity (m/s^2), as MuJoCo's default.
+GRAVITY = 9.81
+#: A frame whose lowest body point is above this (m) has nothing on the floor ...
+AIRBORNE_TOL = 0.005
+#: ... unless it is a local minimum below this (m): a stance foot a little off the floor between two flights.
+NEAR_CONTACT = 0.02
+#: RMS distance (m) of an airborne stretch's centre-of-mass height from the best free-fall parabola beyond which
+#: the stretch hovers. Real flights (runs, jumps, leaps of DeepMimic, Bandai-Namco, CMU and SFU) stay within 4 cm;
+#: DeepMimic's kick (0.57 s at up to 11 cm, 11.6 cm) and dance_b and CMU's pirouettes and jetes (7-37 cm) do not.
+HOVER_RESIDUAL = 0.05
+#: Airborne stretches shorter than this (frames) are left as they are: too short to tell flight from hover.
+HOVER_MIN_FRAMES = 4
+
+
+def geom_points(table_geoms: list[dict]) -> list[tuple[int, np.ndarray, float]]:
+    """(body, points (P, 3) in the body frame, radius) per body geom: a capsule's two ends, a sphere's centre
+    (radius > 0), a box's eight corners (radius 0). The lowest world z of a geom is min(z of points) - radius."""
+    out = []
+    for b, g in enumerate(table_geoms):
+        if g["type"] == "capsule":
+            out.append((b, np.asarray(g["fromto"], np.float64).reshape(2, 3), float(g["size"][0])))
+        elif g["type"] == "sphere":
+            out.append((b, np.asarray(g["pos"], np.float64)[None], float(g["size"][0])))
+        else:
+            c, h = np.asarray(g["pos"], np.float64), np.asarray(g["size"], np.float64)
+            s = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], np.float64)
+            out.append((b, c + s * h, 0.0))
+    return out
+
+
+def lowest_point_height(body_pos: np.ndarray, body_quat: np.ndarray, table_geoms: list[dict]) -> np.ndarray:
+    """(T,) height of the lowest point of any body geom per frame (hands, knees and back included)."""
+    R = np.asarray(rot.quat_to_mat(np.asarray(body_quat, np.float32)), np.float64)  # (T, B, 3, 3)
+    zs = [(body_pos[:, b, None, 2] + np.einsum("tj,pj->tp", R[:, b, 2, :], pts)).min(-1) - r
+          for b, pts, r in geom_points(table_geoms)]
+    return np.min(np.stack(zs, -1), -1)
+
+
+def com_height(body_pos: np.ndarray, body_quat: np.ndarray, table_geoms: list[dict], body_mass) -> np.ndarray:
+    """(T,) height of the whole-body centre of mass, each body's mass at its geom's centre."""
+    R = np.asarray(rot.quat_to_mat(np.asarray(body_quat, np.float32)), np.float64)
+    m = np.asarray(body_mass, np.float64)
+    z = np.zeros(len(body_pos))
+    for b, pts, _ in geom_points(table_geoms):
+        z += m[b] * (body_pos[:, b, 2] + R[:, b, 2, :] @ pts.mean(0))
+    return z / m[: len(table_geoms)].sum()
+
+
+def airborne_runs(z: np.ndarray, tol: float = AIRBORNE_TOL, near: float = NEAR_CONTACT) -> list[tuple[int, int]]:
+    """Maximal frame ranges [a, b) where the lowest point `z` (T,) is above tol and no frame is a local minimum
+    below `near` (a run's stance touching down short of the floor splits it in two flights)."""
+    zp = np.concatenate([[np.inf], z, [np.inf]])
+    dip = (z < near) & (z <= zp[:-2]) & (z <= zp[2:])
+    up = np.concatenate([[False], (z > tol) & ~dip, [False]])
+    edges = np.flatnonzero(np.diff(up.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def free_fall_residual(com_z: np.ndarray, fps: float, a: int, b: int) -> float:
+    """RMS distance (m) of com_z over frames a-1 .. b (the stretch [a, b) and the floor frames around it) from the
+    free-fall parabola z0 + v0 t - g t^2 / 2 that fits them best (z0, v0 by least squares)."""
+    lo, hi = max(a - 1, 0), min(b + 1, len(com_z))
+    t = np.arange(lo, hi) / fps
+    y = com_z[lo:hi] + 0.5 * GRAVITY * t ** 2
+    A = np.stack([np.ones_like(t), t], 1)
+    coef = np.linalg.lstsq(A, y, rcond=None)[0]
+    return float(np.sqrt(np.mean((A @ coef - y) ** 2)))
+
+
+def hover_runs(clip: MotionClip, offsets, table_geoms, body_mass, max_residual: float = HOVER_RESIDUAL,
+               min_frames: int = HOVER_MIN_FRAMES) -> tuple[list[tuple[int, int, float]], np.ndarray]:
+    """([(a, b, free-fall residual m)] of the airborne stretches that hover, (T,) lowest point height). A stretch
+    that reaches the clip's first or last frame is not one: it may stand on scenery the clip does not hold (a
+    box the CMU subject climbs, `train.expert.starts_raised`), and its take-off or landing is not in the clip."""
+    from hoijax.data.clip import kinematics
+
+    kin = kinematics(clip, offsets)
+    P = np.asarray(kin.body_pos, np.float64)
+    z = lowest_point_height(P, kin.body_quat, table_geoms)
+    com = com_height(P, kin.body_quat, table_geoms, body_mass)
+    runs = [(a, b, free_fall_residual(com, clip.fps, a, b)) for a, b in airborne_runs(z)
+            if b - a >= min_frames and 0 < a and b < len(z)]  # one at an end may stand on scenery
+    return [r for r in runs if r[2] > max_residual], z
+
+
+def ground_hover(clip: MotionClip, offsets, table_geoms, body_mass=None, max_residual: float = HOVER_RESIDUAL,
+                 min_frames: int = HOVER_MIN_FRAMES) -> MotionClip:
+    """Lower each hovering stretch onto the floor: where nothing touches it for min_frames or more and the centre
+    of mass departs from free fall by more than max_residual (RMS, `free_fall_residual`), the whole body moves
+    down by its lowest point's height, frame by frame (joints, the rest of the clip and real flights unchanged;
+    stretches at the clip's ends are left, `hover_runs`).
+
+    Such stretches come from the source's body, not ours (DeepMimic's kick stands 11 cm up on a bent knee for
+    half a second; CMU's dancers rise onto a pointe our foot box cannot make): a policy can follow them only
+    by floating. `body_mass`: per body (default the skeleton table's). Clips with an object are refused."""
+    if clip.has_object:
+        raise ValueError(f"ground_hover: clip {clip.name} has an object, which would be left where it was")
+    if body_mass is None:
+        from hoijax.body.skeleton import load_table
+
+        body_mass = load_table()["body_mass"]
+    runs, z = hover_runs(clip, offsets, table_geoms, body_mass, max_residual, min_frames)
+    if not runs:
+        return clip
+    dz = np.zeros(clip.num_frames)
+    for a, b, _ in runs:
+        dz[a:b] = z[a:b]
+    pos = np.asarray(clip.root_pos, np.float64).copy()
+    pos[:, 2] -= dz
+    return clip.replace(root_pos=pos.astype(np.float32))
+
+
+def settle(clip: MotionClip, offsets, table_geoms, floor: bool = True) -> MotionClip:
+    """Every loader's last step: `ground_align`, then (floor) `floor_feet` and `ground_hover`. The corpus runs it
+    again on a clip's mirror: the fitted body is not symmetric (its left leg is 7 mm longer), so a mirrored clip's
+    soles float and sink by up to about a centimetre until it is settled on its own."""
+    clip = ground_align(clip, offsets, table_geoms)
+    return ground_hover(floor_feet(clip, offsets, table_geoms), offsets, table_geoms) if floor else clip

@@ -28,17 +28,22 @@ from hoijax.assets.reference import data_root
 from hoijax.atomic import savez
 from hoijax.body.fk import forward_kinematics
 from hoijax.body.skeleton import fitted_skeleton, load_table
+from hoijax.data import retarget
 from hoijax.data.clip import MotionClip, mirror
 from hoijax.data.procedural import PRIOR_VERSION
 from hoijax.planning import representation as rep
 
+# 8: hovering stretches lowered onto the floor (retarget.ground_hover); a loader clip's mirror settled on the floor
+#    on its own (retarget.settle: the fitted body is not symmetric)
 # 7: OMOMO retargeted clips begin where the body has landed (data/omomo.py landing_row), not 4-14 cm in the air
 # 6: floor_feet picks the toe bend over the whole clip (Viterbi, retarget._smooth_toe_choice), not frame by frame
 # 5: OMOMO's dof columns read as per-joint rotation vectors and turned into hinge triples (data/omomo.py);
 #    4 was the close_loop trial of session 18 (docs/EXPERTS.md), never the default
 # 3: joints resampled as rotations (slerp), not as hinge angles
 # 2: BVH and DeepMimic feet floored (retarget.floor_feet), new procedural priors
-LOADER_VERSION = "7"
+LOADER_VERSION = "8"
+# sources whose loaders end with retarget.settle (floor=True)
+SETTLED = ("deepmimic", "bandai", "bandai2", "cmu")
 CACHE = Path(__file__).resolve().parents[2] / "data" / "cache" / "planner"
 
 
@@ -160,11 +165,13 @@ def source_clips(root: Path | None = None, log=print) -> list[dict]:
     for i, (key, source, load) in enumerate(todo):
         t0 = time.perf_counter()
 
-        def build(load=load):
+        def build(load=load, source=source):
             clip = load()
             if clip.num_frames < 8:
                 return None
             m = mirror(clip)
+            if source in SETTLED:  # the loader settled the clip on the floor; its mirror needs it too
+                m = retarget.settle(m, offsets, geoms)
             return {"feats": _clip_arrays(clip, offsets), "feats_mirror": _clip_arrays(m, offsets),
                     "text": np.array(clip.text or "a person moves"), "name": np.array(clip.name)}
 
