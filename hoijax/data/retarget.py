@@ -3,8 +3,9 @@
 Sources give world rotations of their bones (converted to hoijax's Z-up axes). With each source
 bone's rest orientation aligned to ours by a constant A_j (G_ours = G_src A_j), every joint's local
 rotation L_j = G_parent^T G_j is decomposed exactly into hinges x, y, z (R = Rx Ry Rz).
-Every loader (DeepMimic's rotation transfer, the BVH IK fits) ends with `ground_align` then
-`floor_feet`: the clip's stance soles sit on z = 0 and no sole corner goes below it.
+Every loader (DeepMimic's rotation transfer, the BVH IK fits) ends with `settle`: `ground_align`, `floor_feet`
+and `ground_hover`: the clip's stance soles sit on z = 0, no sole corner goes below it, and no stretch off the
+floor hovers where its centre of mass should fall.
 """
 
 from __future__ import annotations
