@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hoijax.atomic import write_bytes
 from hoijax.body.skeleton import fitted_skeleton, load_table
 from hoijax.data import retarget
 from hoijax.data.clip import kinematics
-from hoijax.train.expert import clips_from_corpus
+from hoijax.train.expert import clips_from_corpus, clips_named
 
 
 def airborne_stretches(clip, offsets, table) -> list[dict]:
@@ -47,9 +48,7 @@ def main() -> None:
     ap.add_argument("--include", default="", help="name parts, as train_expert.py --clips")
     ap.add_argument("--json", type=Path, default=None, help="write every clip's stretches here")
     args = ap.parse_args()
-    parts = [w for w in args.include.split(",") if w]
-    clips = [c for c in clips_from_corpus(args.corpus, split=args.split)
-             if not parts or any(w in c.name for w in parts)]
+    clips = clips_named(clips_from_corpus(args.corpus, split=args.split), args.include)
     offsets, table = fitted_skeleton().offsets, load_table()
     report = {c.name: airborne_stretches(c, offsets, table) for c in clips}
     flights = [s for ss in report.values() for s in ss if not s["hovers"] and not s["at_clip_end"]]
@@ -63,9 +62,7 @@ def main() -> None:
     print(f"{len(clips)} clips: {n_hover} hovering stretches in {n_clips} clips; {len(flights)} flights, the "
           f"worst {100 * worst:.1f} cm from free fall")
     if args.json:
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(report, indent=1))
-        tmp.replace(args.json)
+        write_bytes(args.json, json.dumps(report, indent=1).encode())
 
 
 if __name__ == "__main__":

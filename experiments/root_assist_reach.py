@@ -22,6 +22,7 @@ import numpy as np
 
 from hoijax.assets.humanoid import HumanoidConfig
 from hoijax.assets.scene import SceneConfig, build_model
+from hoijax.atomic import write_bytes
 from hoijax.body import names
 from hoijax.body import rotations as rot
 from hoijax.body.skeleton import fitted_skeleton
@@ -29,7 +30,7 @@ from hoijax.data.clip import MotionClip, kinematics
 from hoijax.envs.core import actuator_maps
 from hoijax.envs.imitation import ActionConfig
 from hoijax.eval.imitation import TRACKED, reference_state
-from hoijax.train.expert import clips_from_corpus
+from hoijax.train.expert import clips_from_corpus, clips_named
 
 
 def root_assisted_worst(m: mujoco.MjModel, clip: MotionClip, offsets, n_substeps: int,
@@ -64,9 +65,7 @@ def main() -> None:
     ap.add_argument("--bound", type=float, default=0.25, help="m: PHC's any-body rule")
     ap.add_argument("--json", type=Path, default=None, help="write per-clip peaks here")
     args = ap.parse_args()
-    parts = [w for w in args.include.split(",") if w]
-    clips = [c for c in clips_from_corpus(args.corpus, split=args.split)
-             if not parts or any(w in c.name for w in parts)]
+    clips = clips_named(clips_from_corpus(args.corpus, split=args.split), args.include)
     offsets = fitted_skeleton().offsets
     peaks: dict[str, dict[str, float]] = {c.name: {} for c in clips}
     for scale in (float(s) for s in args.scales.split(",")):
@@ -80,9 +79,7 @@ def main() -> None:
         print(f"torque limit x{key}: {len(clips) - len(out)} / {len(clips)} clips within {args.bound} m; "
               f"out of reach: {', '.join(out) or 'none'}")
     if args.json:
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(peaks, indent=1))
-        tmp.replace(args.json)
+        write_bytes(args.json, json.dumps(peaks, indent=1).encode())
 
 
 if __name__ == "__main__":

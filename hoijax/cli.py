@@ -101,8 +101,9 @@ def _eval_clips(args) -> list:
                 raise ValueError(f"clips {missing} are not in {args.pack or args.corpus}")
             clips = [c for c in clips if c.name in set(args.clips)]
         if args.include:  # the name parts of train_expert.py --clips
-            parts = [w for w in args.include.split(",") if w]
-            clips = [c for c in clips if any(w in c.name for w in parts)]
+            from hoijax.train.expert import clips_named
+
+            clips = clips_named(clips, args.include)
             if not clips:
                 raise ValueError(f"no clip of {args.pack or args.corpus} matches --include {args.include}")
         return clips

@@ -176,3 +176,15 @@ def test_expert_clips_leave_out_a_clip_that_starts_on_scenery(tmp_path):
     assert got == ["cmu_walk_flat", "cmu_walk_flat_mirror"]
     assert starts_raised(raised[:, 2]) and not starts_raised(flat[:, 2])
     assert not starts_raised(np.r_[0.95 + 0.29, np.full(9, 0.95)])  # within the 0.3 m tolerance
+
+
+def test_clips_named_selects_by_name_parts():
+    from types import SimpleNamespace
+
+    from hoijax.train.expert import clips_named
+
+    names = ("deepmimic_kick", "deepmimic_kick_mirror", "deepmimic_run", "cmu_hop")
+    clips = [SimpleNamespace(name=n) for n in names]
+    assert [c.name for c in clips_named(clips, "kick,hop")] == [names[0], names[1], names[3]]
+    assert [c.name for c in clips_named(clips, ["run"])] == ["deepmimic_run"]
+    assert clips_named(clips, "") == clips and clips_named(clips, "walk") == []

@@ -85,6 +85,13 @@ def clips_from_corpus(path: Path, sources=DYNAMIC_SOURCES, split: str | None = "
     return clips
 
 
+def clips_named(clips: list, parts) -> list:
+    """The clips whose name contains one of `parts` (a list, or a comma-separated string: train_expert.py --clips,
+    eval-expert --include); all of them when there are none."""
+    parts = [w for w in (parts.split(",") if isinstance(parts, str) else parts) if w]
+    return [c for c in clips if not parts or any(w in c.name for w in parts)]
+
+
 @dataclasses.dataclass(frozen=True)
 class ExpertRunConfig:
     hands: str = "rigid"  # "rigid" (training) or "articulated" (the 153-DoF env)
@@ -224,7 +231,7 @@ def train_full_body(run_dir: Path, corpus: Path, cfg: ExpertRunConfig = ExpertRu
     t_build = time.perf_counter()
     clips = clips_from_corpus(corpus)
     if include:
-        clips = [c for c in clips if any(w in c.name for w in include)]
+        clips = clips_named(clips, include)
         if not clips:
             raise ValueError(f"no training clip of {corpus} matches {list(include)}")
     if balance and not include:
