@@ -17,6 +17,8 @@
 #   [RUNS=...] bash experiments/gpu_session.sh all SECS    # start, then stop + pack everything at SECS
 #   bash experiments/gpu_session.sh wait SECS              # keep the machine busy SECS, progress, pack
 #   bash experiments/gpu_session.sh stop SECS RUN...       # after SECS touch RUN/STOP, wait for exit, pack
+#   CACHES=1 bash experiments/gpu_session.sh stop ...      # the same, and the compile caches into $OUT too (the
+#                                                          # session's last call: a later one carries them)
 #   bash experiments/gpu_session.sh halt RUN...            # stop RUN (it saves) without packing
 #
 # FULL_ARGS adds (or, given later, overrides) train_expert.py options of the full-body run; FULL_CLIPS picks its
@@ -272,6 +274,12 @@ caches_out() {  # both caches as $OUT/caches.part.* (CACHE_PIECE bytes each), ca
   ls -la "$OUT"
 }
 
+caches_too() {  # CACHES=1: after packing, the compile caches too (session 43: no caches carried, the first reset took
+  # 84 s of a 104-s setup; weights 7 MB + caches about 12 MB + logs fit one call's return)
+  [ "${CACHES:-0}" = 1 ] || return 0
+  caches_out || echo "compile caches not brought back"
+}
+
 caches_in() {  # DIR (a call's files_at): its cache pieces -> .devcarry/cache_partN, one piece each, replacing old ones
   local src=$1 i=1
   ls "$src"/caches.part.a* >/dev/null 2>&1 && [ -e "$src/caches.sha256" ] \
@@ -334,11 +342,11 @@ plan)  # the trainer commands `start` would launch for these RUNS and *_ARGS; no
   launch() { local name=$1; shift; echo "$name: $*"; }
   start ;;
 all)  # one call: train, and stop + pack everything at SECS
-  start; STOP_TRIES=15 stop_and_pack "$2" $RUNS ;;
+  start; STOP_TRIES=15 stop_and_pack "$2" $RUNS; caches_too ;;
 wait)
-  sleep_until "$2"; pack $RUNS ;;
+  sleep_until "$2"; pack $RUNS; caches_too ;;
 stop)
-  shift; stop_and_pack "$@" ;;
+  shift; stop_and_pack "$@"; caches_too ;;
 halt)  # RUN...: stop trainers (they save first) without packing, e.g. before a benchmark on the same card.
   # Never `pkill -f <name>` in the call's own command line: the pattern matches that shell and kills the call.
   shift; for run in "$@"; do touch "$R/$run/STOP"; done

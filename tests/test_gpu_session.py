@@ -175,3 +175,19 @@ def test_caches_in_refuses_pieces_that_do_not_match_their_checksum(tmp_path):
 def test_caches_out_without_a_cache_says_so(tmp_path):
     r = _script(tmp_path / "bare", tmp_path, "caches-out")
     assert r.returncode != 0 and "nothing to bring back" in r.stdout
+
+
+def test_the_last_call_brings_the_weights_and_with_caches_1_the_compile_caches(tmp_path):
+    """CACHES=1 on a packing call: the run's weights and the caches' pieces both come back (a later session carries
+    the pieces, so its first trainer loads Warp's kernels instead of building them); without it only the weights."""
+    run = _run_dir(tmp_path)
+    dev = tmp_path / "dev"
+    (dev / "warpcache" / "wp_kernels_1").mkdir(parents=True)
+    (dev / "warpcache" / "wp_kernels_1" / "k.cubin").write_bytes(os.urandom(3000))
+    r = _script(dev, tmp_path, "wait", "0", RUNS="expert_full")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert not list((tmp_path / "out").glob("caches.part.*"))
+    r = _script(dev, tmp_path, "wait", "0", RUNS="expert_full", CACHES="1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _unpacked(tmp_path)["expert_full/weights.g3-0.msgpack"] == (run / "weights.g3-0.msgpack").read_bytes()
+    assert list((tmp_path / "out").glob("caches.part.*")) and (tmp_path / "out" / "caches.sha256").exists()
