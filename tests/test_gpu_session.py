@@ -178,8 +178,9 @@ def test_caches_out_without_a_cache_says_so(tmp_path):
 
 
 def test_the_last_call_brings_the_weights_and_with_caches_1_the_compile_caches(tmp_path):
-    """CACHES=1 on a packing call: the run's weights and the caches' pieces both come back (a later session carries
-    the pieces, so its first trainer loads Warp's kernels instead of building them); without it only the weights."""
+    """CACHES=1 on a packing call: the run's weights and the caches' pieces both come back (a later session
+    carries the pieces, so its first trainer loads Warp's kernels instead of building them); without it only
+    the weights."""
     run = _run_dir(tmp_path)
     dev = tmp_path / "dev"
     (dev / "warpcache" / "wp_kernels_1").mkdir(parents=True)
