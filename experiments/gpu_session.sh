@@ -61,6 +61,18 @@ progress() {
     grep -v '^\s*$' "$f" | tail -n 2 | cut -c1-400; done
 }
 
+# A `run` call is cut at 600 s and then returns nothing: SECS must leave the packing time inside it (session 45:
+# `stop 735` ran into the limit and came back empty). CALL_LIMIT is that limit, PACK_SECS what packing needs.
+CALL_LIMIT=${CALL_LIMIT:-600}
+PACK_SECS=${PACK_SECS:-30}
+check_secs() {  # SECS: refuse one that leaves no time to pack before the call's limit
+  case "$1" in ''|*[!0-9]*) echo "SECS must be a whole number of seconds, got '$1'"; exit 2 ;; esac
+  if [ "$1" -gt $(( CALL_LIMIT - PACK_SECS )) ]; then
+    echo "SECS=$1 leaves no time to pack within a ${CALL_LIMIT}-s call: use at most $(( CALL_LIMIT - PACK_SECS ))"
+    exit 2
+  fi
+}
+
 sleep_until() {  # seconds since the call began
   while [ "$(elapsed)" -lt "$1" ]; do sleep 15; done
 }
@@ -120,7 +132,7 @@ pack() {  # RUN...: newest weights of each into $OUT/weights.tar.*, logs into $O
 }
 
 stop_and_pack() {  # SECS RUN...
-  secs=$1; shift
+  secs=$1; shift; check_secs "$secs"
   sleep_until "$secs"
   for run in "$@"; do touch "$R/$run/STOP"; done
   for i in $(seq 1 "${STOP_TRIES:-40}"); do  # each trainer saves and exits at its next step
@@ -336,15 +348,15 @@ bench-env)  # the env benchmark alone: SECS per variant
 bench)  # the benchmarks alone (a call with little device time left)
   bench "${2:-200}" "${3:-75}" ;;
 start)
-  start; sleep_until "$2"; pack $RUNS ;;
+  check_secs "${2:-}"; start; sleep_until "$2"; pack $RUNS ;;
 plan)  # the trainer commands `start` would launch for these RUNS and *_ARGS; nothing is installed or launched
   install() { :; }; bench() { :; }; bench_env() { :; }; seed() { :; }
   launch() { local name=$1; shift; echo "$name: $*"; }
   start ;;
 all)  # one call: train, and stop + pack everything at SECS
-  start; STOP_TRIES=15 stop_and_pack "$2" $RUNS; caches_too ;;
+  check_secs "${2:-}"; start; STOP_TRIES=15 stop_and_pack "$2" $RUNS; caches_too ;;
 wait)
-  sleep_until "$2"; pack $RUNS; caches_too ;;
+  check_secs "${2:-}"; sleep_until "$2"; pack $RUNS; caches_too ;;
 stop)
   shift; stop_and_pack "$@"; caches_too ;;
 halt)  # RUN...: stop trainers (they save first) without packing, e.g. before a benchmark on the same card.

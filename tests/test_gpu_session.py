@@ -192,3 +192,19 @@ def test_the_last_call_brings_the_weights_and_with_caches_1_the_compile_caches(t
     assert r.returncode == 0, r.stdout + r.stderr
     assert _unpacked(tmp_path)["expert_full/weights.g3-0.msgpack"] == (run / "weights.g3-0.msgpack").read_bytes()
     assert list((tmp_path / "out").glob("caches.part.*")) and (tmp_path / "out" / "caches.sha256").exists()
+
+
+def test_a_wait_past_the_call_limit_is_refused_before_anything_runs(tmp_path):
+    """`stop 735` once ran into the 600-s call limit and came back with nothing: such SECS are refused."""
+    _run_dir(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    env = {**os.environ, "HOIJAX_RUNS": str(tmp_path / "runs"), "OUT": str(out), "RUNS": "expert_full"}
+    for argv in (["stop", "735", "expert_full"], ["wait", "580"], ["start", "x"]):
+        r = subprocess.run(["bash", str(SCRIPT), *argv], capture_output=True, text=True, timeout=60, env=env)
+        assert r.returncode == 2, (argv, r.stdout, r.stderr)
+        assert argv[1] in r.stdout
+    assert not (tmp_path / "runs" / "expert_full" / "STOP").exists() and not list(out.iterdir())
+    r = subprocess.run(["bash", str(SCRIPT), "wait", "0"], capture_output=True, text=True, timeout=120,
+                       env={**env, "CALL_LIMIT": "600"})
+    assert r.returncode == 0 and list(out.glob("weights.tar.*"))
