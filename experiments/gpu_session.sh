@@ -19,6 +19,8 @@
 #   bash experiments/gpu_session.sh stop SECS RUN...       # after SECS touch RUN/STOP, wait for exit, pack
 #   CACHES=1 bash experiments/gpu_session.sh stop ...      # the same, and the compile caches into $OUT too (the
 #                                                          # session's last call: a later one carries them)
+#   KEPT=N bash experiments/gpu_session.sh stop ...        # the same, and each run's N newest kept snapshots
+#                                                          # (FULL_ARGS="--keep-every U"); about 7 MB each
 #   bash experiments/gpu_session.sh halt RUN...            # stop RUN (it saves) without packing
 #
 # FULL_ARGS adds (or, given later, overrides) train_expert.py options of the full-body run; FULL_CLIPS picks its
@@ -97,10 +99,22 @@ snapshot() {  # RUN -> $R/snap/RUN: its newest checkpoint (the index and the sha
       shards=$(python3 -c 'import json, sys; print(" ".join(json.load(open(sys.argv[1]))["shards"]))' \
         "$dst/weights.index.json") &&
       (cd "$src" && cp -p $shards "$dst"/) 2>/dev/null &&
-      { cp -p "$src"/config.json "$src"/log.jsonl "$src"/clip_sampling.json "$dst"/ 2>/dev/null; return 0; }
+      { cp -p "$src"/config.json "$src"/log.jsonl "$src"/clip_sampling.json "$dst"/ 2>/dev/null; kept_too "$1"
+        return 0; }
     sleep 4
   done
   rm -rf "$dst"; echo "$1: no consistent checkpoint after ${SNAP_TRIES:-30} tries"; return 1
+}
+
+kept_too() {  # RUN: with KEPT=N, its N newest kept snapshots too (train_expert.py --keep-every; each one finished:
+  # keep_weights renames a complete folder into place), so the dev machine can evaluate each and ship the best
+  # (session 45: from one checkpoint to the next, the full-body expert swings by 1-3 of 86 clips)
+  local n=${KEPT:-0} d
+  [ "$n" -gt 0 ] && [ -d "$R/$1/kept" ] || return 0
+  mkdir -p "$R/snap/$1/kept"
+  for d in $(cd "$R/$1/kept" && ls -d update_* 2>/dev/null | grep -v '\.tmp$' | sort | tail -n "$n"); do
+    cp -rp "$R/$1/kept/$d" "$R/snap/$1/kept/"
+  done
 }
 
 pack() {  # RUN...: newest weights of each into $OUT/weights.tar.*, logs into $OUT/logs.tgz

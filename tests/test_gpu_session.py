@@ -208,3 +208,22 @@ def test_a_wait_past_the_call_limit_is_refused_before_anything_runs(tmp_path):
     r = subprocess.run(["bash", str(SCRIPT), "wait", "0"], capture_output=True, text=True, timeout=120,
                        env={**env, "CALL_LIMIT": "600"})
     assert r.returncode == 0 and list(out.glob("weights.tar.*"))
+
+
+def test_kept_snapshots_come_back_with_kept_n(tmp_path):
+    """KEPT=2 packs the two newest finished kept snapshots (not one still being written), and none without it."""
+    run = _run_dir(tmp_path)
+    for n in (100, 200, 300):
+        d = run / "kept" / f"update_{n:07d}"
+        d.mkdir(parents=True)
+        (d / "weights.index.json").write_text(f'{{"updates": {n}}}')
+    (run / "kept" / "update_0000400.tmp").mkdir()
+    assert _pack(tmp_path).returncode == 0
+    assert not any(name.startswith("expert_full/kept/") for name in _unpacked(tmp_path))
+    r = _pack(tmp_path, KEPT="2")
+    assert r.returncode == 0, r.stderr
+    got = _unpacked(tmp_path)
+    kept = sorted({name.split("/")[2] for name in got if name.startswith("expert_full/kept/")})
+    assert kept == ["update_0000200", "update_0000300"]
+    assert got["expert_full/kept/update_0000300/weights.index.json"] == b'{"updates": 300}'
+    assert "expert_full/weights.index.json" in got
