@@ -108,7 +108,7 @@ snapshot() {  # RUN -> $R/snap/RUN: its newest checkpoint (the index and the sha
 
 kept_too() {  # RUN: with KEPT=N, its N newest kept snapshots too (train_expert.py --keep-every; each one finished:
   # keep_weights renames a complete folder into place), so the dev machine can evaluate each and ship the best
-  # (session 45: from one checkpoint to the next, the full-body expert swings by 1-3 of 86 clips)
+  # (sessions 43-45: each new full-body checkpoint also lost a clip the last one completed; the held-out run swings)
   local n=${KEPT:-0} d
   [ "$n" -gt 0 ] && [ -d "$R/$1/kept" ] || return 0
   mkdir -p "$R/snap/$1/kept"

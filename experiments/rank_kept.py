@@ -1,9 +1,10 @@
 """Rank a run's kept snapshots (train_expert.py --keep-every) by eval-expert on the clips it trained on.
 
-From one checkpoint to the next the full-body expert swings by 1-3 of its 86 training clips (docs/EXPERTS.md,
-session 45), so a session that brings back several snapshots (gpu_session.sh with KEPT=N) can ship the best of
-them rather than whichever came last. Each snapshot, and the run's newest weights, is exported into
-<snapshot>/export (the shipped layout) and evaluated there; the table is sorted by successes, then MPJPE:
+Each new full-body checkpoint of sessions 43-45 also lost a training clip the one before completed, and the
+held-out run swings from one to the next (docs/EXPERTS.md, session 45), so a session that brings back several
+snapshots (gpu_session.sh with KEPT=N) can ship the best of them rather than whichever came last. Each
+snapshot, and the run's newest weights, is exported into <snapshot>/export (the shipped layout) and evaluated
+there; the table is sorted by successes, then MPJPE:
 
     python experiments/rank_kept.py --run-dir runs/s46/expert_full --corpus .devcarry/planner/corpus.npz \
         --card "NVIDIA H100 (MuJoCo Warp)" [--json ranked.json] [-- more eval-expert options, e.g. --backend warp]
