@@ -82,3 +82,36 @@ def test_shipped_full_body_expert_completes_the_deepmimic_jump(path, data_root, 
     assert got["success_rate"] == 1.0 and got["mean_duration_s"] > 1.7 and got["mpjpe_mm"] < 80.0
     pd = run("--expert", "pd")
     assert pd["success_rate"] == 0.0 and pd["mean_duration_s"] < 0.6 * got["mean_duration_s"]
+
+
+def test_a_resumed_run_carries_the_learning_curve_on(tmp_path):
+    """history.json: a run started from a shipped checkpoint adds its points to that checkpoint's history, and
+    exporting it into the very folder it started from adds nothing twice."""
+    from hoijax.experts.shipped import HISTORY_FILE, history_points
+
+    pcfg = PolicyConfig(obs_size=5, action_size=2, hidden=(8,), activation="silu")
+    policy, norm = init_policy(jax.random.PRNGKey(0), pcfg)
+
+    def run(name, first, n, init_from=None):
+        d = tmp_path / name
+        meta = {"expert": "full_body", "policy": {**pcfg.__dict__}, "clips": ["a"], "config": {},
+                "init_from": init_from}
+        last = first + n - 1
+        checkpoint.save(d, "weights", {"policy": policy, "value": {}, "norm": norm, "key": jax.random.PRNGKey(1),
+                                       "updates": jp.asarray(last), "env_steps": jp.asarray(100 * last)}, meta)
+        rows = [{"update": u, "env_steps": 100 * u, "reward": float(u), "done_frac": 0.5, "steps_per_s": 100.0}
+                for u in range(first, last + 1)]
+        (d / "log.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+        return d
+
+    ship = export_expert(run("a", 1, 25), tmp_path / "ship", card="cpu (test)")
+    points = lambda d: json.loads((d / HISTORY_FILE).read_text())["points"]  # noqa: E731
+    assert [(p["update"], p["reward"]) for p in points(ship)] == [(10, 5.5), (20, 15.5), (25, 23.0)]
+    b = run("b", 26, 12, init_from={"path": str(ship), "env_steps": 2500, "ppo_updates": 25})
+    elsewhere = export_expert(b, tmp_path / "elsewhere", card="cpu (test)")
+    want = [10, 20, 25, 35, 37]
+    assert [p["update"] for p in points(elsewhere)] == want
+    export_expert(b, ship, card="cpu (test)")  # into the folder it started from: the same history, once
+    assert [p["update"] for p in points(ship)] == want
+    assert points(ship)[-1] == {"update": 37, "env_steps": 3700, "reward": 36.5, "done_frac": 0.5}
+    assert history_points([{"update": 1, "env_steps": 10}]) == [{"update": 1, "env_steps": 10}]

@@ -3,8 +3,10 @@
 A checkpoint folder holds `policy.msgpack` (policy params, observation normaliser, PolicyConfig and, from
 session 17 on, the value net and its widths, so that training can go on from it: train.expert.init_from) and
 `manifest.json` (expert kind, observation/action layout versions, training clips, PPO updates and
-env steps, metrics, date, card; `trained` says whether PPO ran at all) and `curve.png` (the learning
-curve of the run). `load_expert` refuses a folder whose layout versions differ from this code's.
+env steps, metrics, date, card; `trained` says whether PPO ran at all), `curve.png` (the learning
+curve of the run) and `history.json` (that curve's points: a run resumed from a shipped checkpoint, session after
+session, carries the history on, so the curve covers every session since the history began). `load_expert`
+refuses a folder whose layout versions differ from this code's.
 """
 
 from __future__ import annotations
@@ -65,6 +67,33 @@ def plot_curve(rows: list[dict], path: Path, title: str) -> None:
     write_bytes(path, buf.getvalue())
 
 
+HISTORY_FILE = "history.json"  # the learning curve of the whole run, across the sessions that resumed it
+HISTORY_BIN = 10  # PPO updates per history point
+
+
+def history_points(rows: list[dict], every: int = HISTORY_BIN) -> list[dict]:
+    """A run log's curve points: reward and done_frac averaged over each `every` updates, at the bin's last
+    update and env-step count."""
+    rows = [r for r in rows if "update" in r and "env_steps" in r]
+    out = []
+    for i in range(0, len(rows), every):
+        b = rows[i:i + every]
+        out.append({"update": int(b[-1]["update"]), "env_steps": int(b[-1]["env_steps"]),
+                    **{k: round(float(np.mean([r[k] for r in b if k in r])), 6)
+                       for k in ("reward", "done_frac") if any(k in r for r in b)}})
+    return out
+
+
+def prior_history(start: dict) -> list[dict]:
+    """The history of the shipped checkpoint a run started from (manifest `init_from`), up to the step count
+    the run took over at; so exporting into that same folder again adds nothing twice."""
+    path = Path(start["path"]) / HISTORY_FILE if start.get("path") else None
+    if path is None or not path.exists():
+        return []
+    steps = int(start.get("env_steps") or 0)
+    return [h for h in json.loads(path.read_text())["points"] if h["env_steps"] <= steps]
+
+
 def _with_rate(rows: list[dict], start_steps: int = 0) -> list[dict]:
     """Log rows with the env steps each update simulated (the difference of the running count, which
     stood at start_steps before the first row: a run started from a shipped checkpoint counts on from it)."""
@@ -109,10 +138,12 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
         blob["value_hidden"] = json.dumps(list(value_hidden))
     write_bytes(out_dir / "policy.msgpack", serialization.msgpack_serialize(blob))
     updates, env_steps = int(tree["updates"]), int(tree["env_steps"])
+    start = meta.get("init_from") or {}  # the shipped run this one started from: its steps and wall time
+    history = prior_history(start) + history_points(rows)  # read before anything is written into out_dir
     if rows:
         title = f"{kind}: {updates} PPO updates, {env_steps / 1e6:.1f} M steps ({card})"
-        plot_curve(rows, out_dir / "curve.png", title)
-    start = meta.get("init_from") or {}  # the shipped run this one started from: its steps and wall time
+        plot_curve(history, out_dir / "curve.png", title)
+        write_bytes(out_dir / HISTORY_FILE, json.dumps({"bin_updates": HISTORY_BIN, "points": history}).encode())
     rated = _with_rate(rows, int(start.get("env_steps") or 0))
     wall = sum(r["env_steps_per_update"] / r["steps_per_s"] for r in rated)
     wall += float(start.get("train_wall_s") or 0.0)
