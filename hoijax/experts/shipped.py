@@ -139,7 +139,7 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     write_bytes(out_dir / "policy.msgpack", serialization.msgpack_serialize(blob))
     updates, env_steps = int(tree["updates"]), int(tree["env_steps"])
     start = meta.get("init_from") or {}  # the shipped run this one started from: its steps and wall time
-    history = prior_history(start) + history_points(rows)  # read before anything is written into out_dir
+    history = prior_history(start) + history_points(rows)  # read before this export writes its own history
     if rows:
         title = f"{kind}: {updates} PPO updates, {env_steps / 1e6:.1f} M steps ({card})"
         plot_curve(history, out_dir / "curve.png", title)
