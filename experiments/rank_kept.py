@@ -25,10 +25,17 @@ from hoijax.atomic import write_bytes
 EVAL_FILE = "eval_trained_clips.json"
 
 
+def _updates(d: Path) -> int:
+    return int(json.loads((d / "weights.index.json").read_text())["meta"]["updates"])
+
+
 def snapshots(run_dir: Path) -> list[Path]:
-    """The run's finished kept snapshots, oldest first, then the run dir itself (its newest weights)."""
+    """The run's finished kept snapshots, oldest first, then the run dir itself (its newest weights) unless the
+    last snapshot already is that update."""
     kept = sorted(d for d in (run_dir / "kept").glob("update_*") if d.is_dir() and not d.name.endswith(".tmp"))
-    return [*kept, run_dir] if (run_dir / "weights.index.json").exists() else kept
+    if not (run_dir / "weights.index.json").exists() or (kept and _updates(kept[-1]) == _updates(run_dir)):
+        return kept
+    return [*kept, run_dir]
 
 
 def rank(results: list[dict]) -> list[dict]:

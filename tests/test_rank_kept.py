@@ -67,3 +67,14 @@ def test_rank_orders_by_clips_completed_then_error():
     rows = [{"clips": 86, "success_rate": 64 / 86, "mpjpe_mm": 41.0}, {"clips": 86, "success_rate": 65 / 86,
             "mpjpe_mm": 45.0}, {"clips": 86, "success_rate": 64 / 86, "mpjpe_mm": 40.0}]
     assert [r["mpjpe_mm"] for r in rank_kept.rank(rows)] == [45.0, 40.0, 41.0]
+
+
+def test_the_newest_weights_count_once(tmp_path):
+    """The run dir's own weights join the snapshots unless the last kept snapshot is that very update."""
+    index = lambda d, n: (d.mkdir(parents=True, exist_ok=True),  # noqa: E731
+                          (d / "weights.index.json").write_text(json.dumps({"meta": {"updates": n}})))
+    index(tmp_path / "kept" / "update_0000300", 300)
+    index(tmp_path, 300)
+    assert [p.name for p in rank_kept.snapshots(tmp_path)] == ["update_0000300"]
+    index(tmp_path, 310)
+    assert rank_kept.snapshots(tmp_path)[-1] == tmp_path
