@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 from hoijax.atomic import write_bytes
+from hoijax.experts.shipped import export_expert
 
 EVAL_FILE = "eval_trained_clips.json"
 
@@ -51,9 +52,7 @@ def evaluate(snap: Path, source: list[str], card: str, extra: list[str]) -> dict
         return json.loads(cached.read_text())
     out = snap / "export"
     if not (out / "manifest.json").exists():
-        subprocess.run([sys.executable, str(Path(__file__).with_name("train_expert.py")), "export",
-                        "--run-dir", str(snap), "--out", str(out), "--card", card], check=True,
-                       stdout=subprocess.DEVNULL)
+        export_expert(snap, out, card)
     cmd = [sys.executable, "-m", "hoijax.cli", "eval-expert", "--expert", "full_body", "--backend", "c",
            "--hands", "rigid", *source, "--trained-clips", "--json", "--checkpoint", str(out),
            *extra]
