@@ -119,6 +119,11 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=5)
     p.add_argument("--hidden", default="1024,1024,512", help="policy MLP widths")
     p.add_argument("--value-hidden", default="1024,512", help="value MLP widths")
+    p.add_argument("--primitives", default=None,
+                   help="comma-separated shipped full-body checkpoints: train PHC+'s composer over them, frozen "
+                        "(--hidden is then the composer's widths; a new run dir starts one-hot on the first)")
+    p.add_argument("--composer-log-std", type=float, default=-1.6,
+                   help="the composer's exploration log-std, on the primitives' weights")
     p.add_argument("--balance-clips", action="store_true",
                    help="each --clips name part gets an equal share of the clip draws (before failure sampling)")
     p.add_argument("--clips", default=None,
@@ -133,6 +138,8 @@ def main(argv=None) -> int:
         p.error("--expert hoi needs --pack (write one with `pack-hoi`)")
     if a.balance_clips and not a.clips:
         p.error("--balance-clips shares the draws among the --clips name parts: give --clips")
+    if a.primitives and a.expert != "full_body":
+        p.error(f"--primitives {a.primitives!r}: a composite of primitives is a full-body expert")
     if a.expert == "hoi" and a.clips:
         p.error(f"--clips {a.clips!r} selects full-body corpus clips; an HOI run trains on its whole --pack")
     if a.lr is not None and a.lr <= 0:
@@ -176,6 +183,8 @@ def main(argv=None) -> int:
                           time_sampling=a.time_sampling, time_bin_s=a.time_bin,
                           value_warmup=a.value_warmup, refit_value=a.refit_value, first_frame_prob=a.first_frame,
                           keep_every=a.keep_every,
+                          primitives=tuple(x for x in (a.primitives or "").split(",") if x),
+                          composer_log_std=a.composer_log_std,
                           start_noise=start_noise())
     include = tuple(a.clips.split(",")) if a.clips else None
     log = lambda m: print(m, flush=True)

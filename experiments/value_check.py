@@ -41,7 +41,7 @@ def main(argv=None) -> int:
 
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.library import build_library
-    from hoijax.experts.policy import MLP, apply_policy, normalize
+    from hoijax.experts.policy import MLP, env_action, normalize
     from hoijax.experts.shipped import load_expert, load_value
     from hoijax.train.expert import clips_from_corpus, make_env
 
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
         s = jax.vmap(lambda c: env.reset_at(c, 0.0, jax.random.PRNGKey(0)))(jp.arange(n))
 
         def step(s, _):
-            act = apply_policy(policy, norm, s.obs, True, jax.random.PRNGKey(0), pcfg)[0]
+            act = env_action(policy, norm, s.obs, pcfg)
             nxt = jax.vmap(env.step)(s, act)
             return nxt, (v_of(s.obs), nxt.reward, nxt.done, nxt.info["truncated"], v_of(nxt.obs))
 

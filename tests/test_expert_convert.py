@@ -97,11 +97,12 @@ def test_phc_mcp_layout_matches_numpy():
                                  {"model": pnn_sd, "running_mean_std": prim_rms})
     cfg = P.MCPConfig(obs_size=OBS, action_size=ACT, num_primitives=n_prim, hidden=HID)
     obs = RNG.normal(size=(4, OBS)).astype(np.float32)
-    a, extras = P.apply_mcp(params, norm, jp.asarray(obs), True, jax.random.PRNGKey(0), cfg)
+    w_out, extras = P.apply_mcp(params, norm, jp.asarray(obs), True, jax.random.PRNGKey(0), cfg)
+    a = extras["env_action"]
     w = _np_mlp(comp, _np_norm(comp_rms["running_mean"], comp_rms["running_var"], obs), "silu", final_act=True)
     xp = _np_norm(prim_rms["running_mean"], prim_rms["running_var"], obs)
     expect = sum(w[:, i:i + 1] * _np_mlp(prims[i], xp, "silu") for i in range(n_prim))
-    np.testing.assert_allclose(extras["weights"], w, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(w_out, w, rtol=1e-4, atol=1e-5)  # the RL action: the weights (their mean)
     np.testing.assert_allclose(a, expect, rtol=1e-4, atol=1e-5)
     # the same primitives as separate actor checkpoints
     actor_cks = []
@@ -110,8 +111,7 @@ def test_phc_mcp_layout_matches_numpy():
         sd |= {"a2c_network.mu.weight": pr[-1][0], "a2c_network.mu.bias": pr[-1][1]}
         actor_cks.append({"model": sd, "running_mean_std": prim_rms})
     params2, _ = C.convert_mcp({"model": comp_sd, "running_mean_std": comp_rms}, actor_cks)
-    a2, _ = P.apply_mcp(params2, norm, jp.asarray(obs), True, jax.random.PRNGKey(0), cfg)
-    np.testing.assert_allclose(a2, a, rtol=1e-6)
+    np.testing.assert_allclose(P.env_action(params2, norm, jp.asarray(obs), cfg), a, rtol=1e-6)
 
 
 def test_convert_errors():

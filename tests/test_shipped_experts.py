@@ -8,7 +8,7 @@ import jax.numpy as jp
 import numpy as np
 import pytest
 
-from hoijax.experts.policy import PolicyConfig, apply_policy, init_policy
+from hoijax.experts.policy import PolicyConfig, apply_policy, env_action, init_policy
 from hoijax.experts.shipped import CHECKPOINTS, LAYOUT, export_expert, load_expert
 from hoijax.train import checkpoint
 
@@ -61,11 +61,13 @@ SHIPPED = sorted(p for p in CHECKPOINTS.glob("expert_*") if (p / "policy.msgpack
 def test_shipped_expert_loads_and_acts(path):
     pcfg, policy, norm, manifest = load_expert(path)
     assert manifest["trained"] and manifest["ppo_updates"] > 0, "an untrained checkpoint must not be shipped"
-    a, _ = apply_policy(policy, norm, jp.zeros(pcfg.obs_size), True, jax.random.PRNGKey(0), pcfg)
+    a = env_action(policy, norm, jp.zeros(pcfg.obs_size), pcfg)  # an MCP composite's too
     assert a.shape == (pcfg.action_size,) and bool(jp.all(jp.isfinite(a)))
 
 
-FULL_BODY = [p for p in SHIPPED if p.name.startswith("expert_full_body")]
+# the standalone experts; a primitive (expert_full_body_primitive<i>) is trained for an MCP composite on the clips
+# the others fail, and forgets the rest (docs/EXPERTS.md, session 46)
+FULL_BODY = [p for p in SHIPPED if p.name.startswith("expert_full_body") and "_primitive" not in p.name]
 
 
 @pytest.mark.parametrize("path", FULL_BODY, ids=[p.name for p in FULL_BODY])

@@ -226,13 +226,12 @@ def policy_controller(env, pcfg, policy, norm):
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.library import build_library
     from hoijax.envs.contacts import mujoco_body_contacts
-    from hoijax.experts.policy import apply_policy
+    from hoijax.experts.policy import env_action
 
     @jax.jit
     def act_fn(lib, view, info):
         obs = env.bind(lib).observation(view, info)
-        a, _ = apply_policy(policy, norm, obs, True, jax.random.PRNGKey(0), pcfg)
-        return env.bind(lib).pd_targets(a, info)
+        return env.bind(lib).pd_targets(env_action(policy, norm, obs, pcfg), info)
 
     def controller(m, clip):
         lib = build_library([clip], fitted_skeleton().offsets)
@@ -312,11 +311,9 @@ def evaluate_mjx(env, act, rule: SuccessRule = PHC_RULE, object_points=None) -> 
 
 def mjx_policy_act(pcfg, policy, norm):
     """act(env, state) for `evaluate_mjx`: the expert's deterministic action on the state's observation."""
-    import jax
+    from hoijax.experts.policy import env_action
 
-    from hoijax.experts.policy import apply_policy
-
-    return lambda env, s: apply_policy(policy, norm, s.obs, True, jax.random.PRNGKey(0), pcfg)[0]
+    return lambda env, s: env_action(policy, norm, s.obs, pcfg)
 
 
 def mjx_pd_act(env, s):

@@ -19,7 +19,7 @@ from pathlib import Path
 import jax.numpy as jp
 import numpy as np
 
-from hoijax.experts.policy import Normalizer
+from hoijax.experts.policy import Normalizer, stack_normalizers
 
 IGNORED_PREFIXES = ("a2c_network.critic_mlp.", "a2c_network.value.", "a2c_network.critic_cnn.",
                     "a2c_network.actor_cnn.", "value_mean_std.", "a2c_network._disc_", "a2c_network.disc_")
@@ -177,5 +177,6 @@ def convert_mcp(composer_ck: dict, primitives_ck: dict | list[dict]) -> tuple[di
     if sigma.shape != (n_prim,):
         raise ValueError(f"composer a2c_network.sigma shape {sigma.shape} != ({n_prim},)")
     params = {"primitives": prim_tree, "composer": _mlp(comp), "log_std": jp.asarray(sigma, jp.float32),
-              "primitive_norm": _normalizer(norm_src, _model(norm_src), obs_size)}
+              # PHC+'s primitives share the first checkpoint's normaliser; ours keep one each (policy.apply_mcp)
+              "primitive_norm": stack_normalizers([_normalizer(norm_src, _model(norm_src), obs_size)] * n_prim)}
     return params, _normalizer(composer_ck, sd, obs_size)

@@ -7,7 +7,7 @@ learn_sigma False). Parameters are plain dicts:
 
     policy: {"mlp": {"hidden_0": {"kernel", "bias"}, ..., "mu": {...}}, "log_std": (A,)}
     mcp:    {"primitives": {"hidden_0": ... stacked on a leading (P,) axis}, "composer": {...},
-             "log_std": (P,), "primitive_norm": Normalizer}
+             "log_std": (P,), "primitive_norm": Normalizer with (P, obs) statistics}
 """
 
 from __future__ import annotations
@@ -128,7 +128,10 @@ def _gaussian(mu, log_std, deterministic: bool, key):
 
 
 def apply_policy(params: dict, norm: Normalizer, obs, deterministic: bool, key, cfg: PolicyConfig = INTERMIMIC):
-    """(action, extras{mu, log_std, log_prob}) of the Gaussian MLP policy; layer sizes come from params."""
+    """(action, extras{mu, log_std, log_prob}) of the Gaussian MLP policy; layer sizes come from params. With an
+    MCPConfig, `apply_mcp`'s (weights, extras with the env's action in extras["env_action"])."""
+    if isinstance(cfg, MCPConfig):
+        return apply_mcp(params, norm, obs, deterministic, key, cfg)
     mu = _net_from_params(params["mlp"], cfg.activation).apply({"params": params["mlp"]}, normalize(norm, obs))
     log_std = jp.broadcast_to(_log_std(params["log_std"], cfg), mu.shape)
     a, logp = _gaussian(mu, log_std, deterministic, key)
@@ -138,39 +141,75 @@ def apply_policy(params: dict, norm: Normalizer, obs, deterministic: bool, key, 
 # -- PHC+ multiplicative composition of primitives (MCP) ---------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class MCPConfig:
+    """PHC+'s composite policy: a composer MLP (`hidden`) whose RL action is one weight per primitive, and
+    frozen primitives (`primitive_hidden`; None: the composer's widths, as PHC+) whose actions it sums."""
     obs_size: int = 574
-    action_size: int = 69
+    action_size: int = 69  # the primitives' (the env's) action
     num_primitives: int = 3
     hidden: tuple[int, ...] = (2048, 1536, 1024, 1024, 512, 512)
     activation: str = "silu"
     ending_activation: bool = True  # PHC im_mcp_big: ending_act true, has_softmax false
     softmax: bool = False
     log_std_init: float = -2.9  # on the composer's weights (the RL action of PHC+'s composer)
+    primitive_hidden: tuple[int, ...] | None = None
+
+    def __post_init__(self):
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {self.activation!r}; choose from {sorted(ACTIVATIONS)}")
+        if self.num_primitives < 1:
+            raise ValueError(f"num_primitives {self.num_primitives}: an MCP policy needs at least one primitive")
+
+
+def stack_normalizers(norms: Sequence[Normalizer]) -> Normalizer:
+    """One Normalizer whose statistics have a leading (P,) axis: each primitive keeps the one it trained with."""
+    return jax.tree.map(lambda *xs: jp.stack([jp.asarray(x, jp.float32) for x in xs]), *norms)
 
 
 def init_mcp(key, cfg: MCPConfig = MCPConfig()) -> tuple[dict, Normalizer]:
     kp, kc = jax.random.split(key)
-    prim = MLP(cfg.hidden, cfg.action_size, cfg.activation)
+    prim = MLP(cfg.primitive_hidden or cfg.hidden, cfg.action_size, cfg.activation)
     x = jp.zeros((1, cfg.obs_size))
     prims = jax.vmap(lambda k: prim.init(k, x)["params"])(jax.random.split(kp, cfg.num_primitives))
     comp = MLP(cfg.hidden, cfg.num_primitives, cfg.activation, cfg.ending_activation).init(kc, x)["params"]
     log_std = jp.full((cfg.num_primitives,), cfg.log_std_init, jp.float32)
-    return ({"primitives": prims, "composer": comp, "log_std": log_std,
-             "primitive_norm": init_normalizer(cfg.obs_size)}, init_normalizer(cfg.obs_size))
+    prim_norm = stack_normalizers([init_normalizer(cfg.obs_size)] * cfg.num_primitives)
+    return ({"primitives": prims, "composer": comp, "log_std": log_std, "primitive_norm": prim_norm},
+            init_normalizer(cfg.obs_size))
 
 
 def apply_mcp(params: dict, norm: Normalizer, obs, deterministic: bool, key, cfg: MCPConfig = MCPConfig()):
-    """PHC+ action sum_i w_i prim_i(obs): composer weights w (Gaussian, the composer's RL action)."""
+    """PHC+'s composite: (weights w, extras); w ~ N(composer(obs), std) is the RL action and the env's action is
+    extras["env_action"] = sum_i w_i prim_i(obs). The primitives (each with its own normaliser) are frozen: no
+    gradient reaches them, so PPO on this policy trains the composer alone."""
     comp = _net_from_params(params["composer"], cfg.activation, cfg.ending_activation)
     w_mu = comp.apply({"params": params["composer"]}, normalize(norm, obs))
     if cfg.softmax:
         w_mu = jax.nn.softmax(w_mu, -1)
     log_std = jp.broadcast_to(jax.lax.stop_gradient(params["log_std"]), w_mu.shape)
     w, logp = _gaussian(w_mu, log_std, deterministic, key)
-    first = jax.tree_util.tree_map(lambda a: a[0], params["primitives"])
-    prim = _net_from_params(first, cfg.activation)
-    x = normalize(params["primitive_norm"], obs)
-    a_all = jax.vmap(lambda p: prim.apply({"params": p}, x))(params["primitives"])  # (P, ..., A)
+    prims, prim_norm = jax.lax.stop_gradient((params["primitives"], params["primitive_norm"]))
+    prim = _net_from_params(jax.tree_util.tree_map(lambda a: a[0], prims), cfg.activation)
+    a_all = jax.vmap(lambda p, n: prim.apply({"params": p}, normalize(n, obs)))(prims, prim_norm)  # (P, ..., A)
     action = jp.einsum("...p,p...a->...a", w, a_all)
-    return action, {"weights": w, "weights_mu": w_mu, "log_std": log_std, "log_prob": logp,
-                    "primitive_actions": a_all}
+    return w, {"mu": w_mu, "log_std": log_std, "log_prob": logp, "env_action": action, "primitive_actions": a_all}
+
+
+# -- either kind -------------------------------------------------------------------------------------------------
+def init_any(key, cfg: PolicyConfig | MCPConfig) -> tuple[dict, Normalizer]:
+    """Fresh (params, normaliser) of a Gaussian MLP policy or an MCP composite."""
+    return init_mcp(key, cfg) if isinstance(cfg, MCPConfig) else init_policy(key, cfg)
+
+
+def env_action(params: dict, norm: Normalizer, obs, cfg: PolicyConfig | MCPConfig):
+    """The deterministic action an env steps with: the policy mean, or an MCP composite's sum of primitives."""
+    a, ex = apply_policy(params, norm, obs, True, jax.random.PRNGKey(0), cfg)
+    return ex.get("env_action", a)
+
+
+def config_from_dict(d: dict) -> PolicyConfig | MCPConfig:
+    """A policy config back from `dataclasses.asdict` (JSON lists become tuples); MCP by its num_primitives."""
+    d = dict(d)
+    for k in ("hidden", "log_std_bounds", "primitive_hidden"):
+        if d.get(k) is not None:
+            d[k] = tuple(d[k])
+    return MCPConfig(**d) if "num_primitives" in d else PolicyConfig(**d)

@@ -21,7 +21,7 @@ import numpy as np
 from flax import serialization
 
 from hoijax.atomic import write_bytes
-from hoijax.experts.policy import Normalizer, PolicyConfig, init_policy
+from hoijax.experts.policy import MCPConfig, Normalizer, PolicyConfig, config_from_dict, init_any
 
 #: Bump when an observation or action layout changes: old checkpoints then fail to load, loudly.
 LAYOUT = {"full_body": {"obs": "phc-v6-heading-22bodies/1", "action": "63-body-pd-targets/1"},
@@ -37,10 +37,8 @@ def expert_family(kind: str) -> str:
     return fam
 
 
-def _policy_config(d: dict) -> PolicyConfig:
-    d = dict(d)
-    d["hidden"], d["log_std_bounds"] = tuple(d["hidden"]), tuple(d["log_std_bounds"])
-    return PolicyConfig(**d)
+def _policy_config(d: dict) -> PolicyConfig | MCPConfig:
+    return config_from_dict(d)
 
 
 def plot_curve(rows: list[dict], path: Path, title: str) -> None:
@@ -118,7 +116,7 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
         raise FileNotFoundError(f"{run_dir} holds no expert checkpoint (weights.index.json or ppo.index.json)")
     meta = json.loads((run_dir / f"{name}.index.json").read_text())["meta"]
     pcfg = _policy_config(meta["policy"])
-    policy, norm = init_policy(jax.random.PRNGKey(0), pcfg)
+    policy, norm = init_any(jax.random.PRNGKey(0), pcfg)
     value_hidden = meta.get("config", {}).get("ppo", {}).get("value_hidden")
     template = {"policy": policy, "norm": norm, "updates": np.zeros((), np.int32),
                 "env_steps": np.zeros((), np.float32)}
@@ -128,10 +126,14 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     kind = meta["expert"]
     rows = [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines() if x.strip()] \
         if (run_dir / "log.jsonl").exists() else []
-    blob = {"policy": checkpoint.cast_floats(serialization.to_state_dict(jax.device_get(tree["policy"])),
-                                             np.dtype(store_dtype)),
+    policy_sd = serialization.to_state_dict(jax.device_get(tree["policy"]))
+    # an MCP composite's primitive normalisers stay float32 like the policy's own (a variance 1e-6: 0 in float16)
+    prim_norm = policy_sd.pop("primitive_norm", None)
+    blob = {"policy": checkpoint.cast_floats(policy_sd, np.dtype(store_dtype)),
             "norm": {k: np.asarray(getattr(tree["norm"], k)) for k in ("mean", "var", "count")},
             "config": json.dumps(dataclasses.asdict(pcfg))}
+    if prim_norm is not None:
+        blob["primitive_norm"] = checkpoint.cast_floats(prim_norm, np.float32)
     if value_hidden is not None:
         blob["value"] = checkpoint.cast_floats(serialization.to_state_dict(jax.device_get(tree["value"])),
                                                np.dtype(store_dtype))
@@ -157,6 +159,8 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                 "train_wall_s": round(float(wall), 1),
                 "clips": meta.get("clips", []), "run_config": meta.get("config", {}),
                 "init_from": meta.get("init_from"),
+                # an MCP composite's frozen primitives: where they came from and what they cost
+                **({"primitives": meta["primitives"]} if meta.get("primitives") else {}),
                 "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card,
                 "stored_dtype": str(np.dtype(store_dtype)),
                 "action": meta.get("config", {}).get("action", "absolute")}
@@ -201,8 +205,9 @@ def load_value(path: Path) -> tuple[tuple[int, ...], dict] | None:
     return widths, serialization.from_state_dict(template, cast_floats(blob["value"], np.float32))
 
 
-def load_expert(path: Path) -> tuple[PolicyConfig, dict, Normalizer, dict]:
-    """(PolicyConfig, policy params, normaliser, manifest) of a shipped checkpoint folder."""
+def load_expert(path: Path) -> tuple[PolicyConfig | MCPConfig, dict, Normalizer, dict]:
+    """(policy config, policy params, normaliser, manifest) of a shipped checkpoint folder: a Gaussian MLP
+    (PolicyConfig) or an MCP composite of frozen primitives (MCPConfig; its env action: policy.env_action)."""
     path = Path(path)
     if not (path / "policy.msgpack").exists():
         raise FileNotFoundError(f"no expert checkpoint at {path} (policy.msgpack missing)")
@@ -212,9 +217,12 @@ def load_expert(path: Path) -> tuple[PolicyConfig, dict, Normalizer, dict]:
         raise ValueError(f"{path}: layout {manifest['layout']} differs from this code's {LAYOUT[fam]}")
     blob = serialization.msgpack_restore((path / "policy.msgpack").read_bytes())
     pcfg = _policy_config(json.loads(blob["config"]))
-    template, _ = init_policy(jax.random.PRNGKey(0), pcfg)
+    template, _ = init_any(jax.random.PRNGKey(0), pcfg)
     from hoijax.train.checkpoint import cast_floats
 
-    policy = serialization.from_state_dict(template, cast_floats(blob["policy"], np.float32))
+    policy_sd = cast_floats(blob["policy"], np.float32)
+    if "primitive_norm" in blob:
+        policy_sd["primitive_norm"] = blob["primitive_norm"]
+    policy = serialization.from_state_dict(template, policy_sd)
     n = blob["norm"]
     return pcfg, policy, Normalizer(np.asarray(n["mean"]), np.asarray(n["var"]), np.asarray(n["count"])), manifest

@@ -30,6 +30,7 @@ from hoijax.data.clip import from_arrays
 from hoijax.data.library import MotionLibrary, build_library, uniform_start_weight
 from hoijax.data.retarget import relaxed_hand_dof
 from hoijax.envs.core import StartNoise
+from hoijax.experts.policy import MCPConfig, PolicyConfig
 from hoijax.planning import representation as rep
 from hoijax.train import checkpoint, sampling
 from hoijax.train.ppo import PPOConfig, PPOState, agreed, make_ppo
@@ -122,6 +123,11 @@ class ExpertRunConfig:
     # best one is picked afterwards (`train_expert.py export --run-dir <run_dir>/kept/update_<n>`); 0: off
     keep_every: int = 0
     start_noise: StartNoise = StartNoise()  # noise on training starts (ImitationConfig / HOIConfig.start_noise)
+    # PHC+'s composite (experts.policy.MCPConfig): these shipped checkpoints, frozen, are its primitives and PPO
+    # trains the composer alone (widths `hidden`), its weights starting one-hot on the first primitive
+    # (`init_composite`); exploration is on the weights, with this log-std
+    primitives: tuple[str, ...] = ()
+    composer_log_std: float = -1.6
 
 
 def physics_env_config(object_name: str | None, scene=None, impl: str = "jax", nworld: int = 1):
@@ -303,6 +309,8 @@ def init_from(s: PPOState, path: Path, pcfg, value_hidden: tuple[int, ...], log=
     from hoijax.experts.shipped import load_expert, load_value
 
     got, policy, norm, manifest = load_expert(path)
+    if type(got) is not type(pcfg) or (isinstance(got, MCPConfig) and got != pcfg):
+        raise ValueError(f"{path}: policy {got} differs from this run's {pcfg}")
     if (got.obs_size, got.action_size, tuple(got.hidden)) != (pcfg.obs_size, pcfg.action_size, tuple(pcfg.hidden)):
         raise ValueError(f"{path}: policy (obs {got.obs_size}, act {got.action_size}, hidden {list(got.hidden)}) "
                          f"differs from this run's (obs {pcfg.obs_size}, act {pcfg.action_size}, "
@@ -318,6 +326,70 @@ def init_from(s: PPOState, path: Path, pcfg, value_hidden: tuple[int, ...], log=
     return s, fits
 
 
+def composite_config(env, cfg: ExpertRunConfig) -> MCPConfig:
+    """The MCP composite over the shipped checkpoints `cfg.primitives`: their widths and activation (the same for
+    all: they are stacked), a composer of widths `cfg.hidden` whose output is the weights themselves (no ending
+    activation, so one-hot weights are reachable)."""
+    from hoijax.experts.shipped import load_expert
+
+    cfgs = [load_expert(Path(p))[0] for p in cfg.primitives]
+    for p, c in zip(cfg.primitives, cfgs, strict=True):
+        if not isinstance(c, PolicyConfig):
+            raise ValueError(f"primitive {p}: a primitive must be a Gaussian MLP policy, not a composite")
+        if (c.obs_size, c.action_size) != (env.observation_size, env.action_size):
+            raise ValueError(f"primitive {p}: obs {c.obs_size}, act {c.action_size}; the env's are "
+                             f"{env.observation_size}, {env.action_size}")
+        if (tuple(c.hidden), c.activation) != (tuple(cfgs[0].hidden), cfgs[0].activation):
+            raise ValueError(f"primitive {p}: hidden {list(c.hidden)} ({c.activation}) differs from "
+                             f"{cfg.primitives[0]}'s {list(cfgs[0].hidden)} ({cfgs[0].activation}); they stack")
+    return MCPConfig(obs_size=env.observation_size, action_size=env.action_size, num_primitives=len(cfgs),
+                     hidden=tuple(cfg.hidden), activation=cfgs[0].activation, ending_activation=False,
+                     log_std_init=cfg.composer_log_std, primitive_hidden=tuple(cfgs[0].hidden))
+
+
+def run_policy_config(env, cfg: ExpertRunConfig, run_dir: Path, init: Path | None) -> PolicyConfig | MCPConfig:
+    """The run's policy: a new composite over cfg.primitives; else the composite a resumed run dir or the `init`
+    checkpoint holds (the composer trains on); else a Gaussian MLP of widths cfg.hidden (SiLU)."""
+    from hoijax.experts.policy import config_from_dict
+
+    if cfg.primitives:
+        return composite_config(env, cfg)
+    saved = checkpoint.meta_of(run_dir, "weights") or checkpoint.meta_of(run_dir, "ppo") or {}
+    shipped = json.loads((Path(init) / "manifest.json").read_text()) if init is not None else {}
+    for d in (saved.get("policy"), None if saved else shipped.get("policy")):
+        if d and "num_primitives" in d:
+            return config_from_dict(d)
+    return PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=cfg.hidden,
+                        activation="silu")
+
+
+def init_composite(s: PPOState, primitives, init: Path | None, value_hidden: tuple[int, ...], lead: int = 0,
+                   log=print) -> tuple[PPOState, bool]:
+    """`s` (an MCP composite's fresh state) with the shipped `primitives` put in, each with its own normaliser;
+    the composer's last layer zero but for a bias one-hot on primitive `lead`, so the composite first acts as that
+    primitive; the lead's normaliser for the composer; and the value net of `init` when it has these widths (then
+    True). The counters start at 0: the composer is a new policy (the primitives' own are in the run's meta)."""
+    from hoijax.experts.policy import stack_normalizers
+    from hoijax.experts.shipped import load_expert, load_value
+
+    loaded = [load_expert(Path(p)) for p in primitives]
+    stacked = jax.tree.map(lambda *xs: jp.stack([jp.asarray(x) for x in xs]), *[got[1]["mlp"] for got in loaded])
+    comp = {**s.policy["composer"]}
+    comp["mu"] = {"kernel": jp.zeros_like(comp["mu"]["kernel"]),
+                  "bias": jp.zeros_like(comp["mu"]["bias"]).at[lead].set(1.0)}
+    like = lambda template, tree: jax.tree.map(lambda t, x: jp.asarray(x, t.dtype), template, tree)  # noqa: E731
+    policy = {**s.policy, "composer": comp, "primitives": like(s.policy["primitives"], stacked),
+              "primitive_norm": like(s.policy["primitive_norm"], stack_normalizers([got[2] for got in loaded]))}
+    s = s.replace(policy=policy, norm=like(s.norm, loaded[lead][2]))
+    value = load_value(init) if init is not None else None
+    fits = value is not None and tuple(value[0]) == tuple(value_hidden)
+    if fits:
+        s = s.replace(value=like(s.value, value[1]))
+    log(f"[expert] composite of {len(loaded)} frozen primitives ({', '.join(map(str, primitives))}), led by "
+        f"{primitives[lead]}; {'the value net of ' + str(init) if fits else 'a fresh value net'}")
+    return s, fits
+
+
 def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=print) -> ExpertRunConfig:
     """The run's config with `policy_frozen_until` set: the saved run's on resume; for a start from a shipped
     checkpoint without a value net of the run's widths (or with cfg.refit_value), its update count +
@@ -330,7 +402,8 @@ def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=pr
     elif init is not None:
         value = load_value(init)
         fits = value is not None and tuple(value[0]) == tuple(cfg.ppo.value_hidden)
-        start = json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"]
+        # a new composite's counters start at 0 (init_composite); otherwise the run goes on from init's count
+        start = 0 if cfg.primitives else json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"]
         frozen = 0 if fits and not cfg.refit_value else start + cfg.value_warmup
         if frozen:
             log(f"[expert] the policy is held until update {frozen} while "
@@ -347,8 +420,6 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     """The PPO loop shared by both experts: resume, update, log every update, checkpoint every ckpt_every.
     A run dir without a checkpoint starts from the shipped checkpoint `init` when one is given. `updates` is a
     ceiling on the run's total (None: none), so a run resumed at or past it says so and trains nothing."""
-    from hoijax.experts.policy import PolicyConfig
-
     if cfg.physics not in ("mjx", "warp", "host"):
         raise ValueError(f"unknown physics {cfg.physics!r}; expected mjx, warp or host")
     env = env.on_host(cfg.threads) if cfg.physics == "host" else env
@@ -357,8 +428,7 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     t_build = time.perf_counter() if t_build is None else t_build
     t_env = time.perf_counter()  # the setup is logged by phase: env, PPO build, first reset, checkpoint
     cfg = _start_config(cfg, run_dir, init, log)
-    pcfg = PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=cfg.hidden,
-                        activation="silu")
+    pcfg = run_policy_config(env, cfg, run_dir, init)
     if mesh is None and jax.device_count() > 1:
         from hoijax.train.ppo import env_mesh
 
@@ -381,8 +451,12 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
     s = init_state(jax.random.PRNGKey(seed))
     t_load = time.perf_counter()
     s = resume_state(run_dir, s, log)
-    if fresh and init is not None:
+    if fresh and cfg.primitives:
+        s, _ = init_composite(s, cfg.primitives, None if init is None else Path(init), cfg.ppo.value_hidden,
+                              log=log)
+    elif fresh and init is not None:
         s, _ = init_from(s, Path(init), pcfg, cfg.ppo.value_hidden, log)
+    if fresh and init is not None:
         if mining and (Path(init) / SAMPLING_FILE).exists() and not (run_dir / SAMPLING_FILE).exists():
             atomic.write_bytes(run_dir / SAMPLING_FILE, (Path(init) / SAMPLING_FILE).read_bytes())
     log(f"[expert] {kind}: {len(clip_names)} clips, {int(env.lib.length.sum())} frames, obs {pcfg.obs_size}, "
@@ -394,7 +468,15 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
             "matmul_precision": jax.config.jax_default_matmul_precision,
             "policy": dataclasses.asdict(pcfg), "clips": list(clip_names)}
     saved = checkpoint.meta_of(run_dir, "weights") or checkpoint.meta_of(run_dir, "ppo") or {}
-    if fresh and init is not None:  # what the run stands on, for the export's totals (experts.shipped)
+    if fresh and cfg.primitives:  # a composite's own count starts at 0; what its primitives cost is kept here
+        meta["primitives"] = [{"path": str(p), **{k: json.loads((Path(p) / "manifest.json").read_text()).get(k)
+                                                 for k in ("ppo_updates", "env_steps", "train_wall_s")}}
+                              for p in cfg.primitives]
+    else:  # a resumed composite keeps its primitives' record, and so does one started from a shipped composite
+        source = json.loads((Path(init) / "manifest.json").read_text()) if fresh and init is not None else saved
+        if source.get("primitives"):
+            meta["primitives"] = source["primitives"]
+    if fresh and init is not None and not cfg.primitives:  # what the run stands on, for the export's totals
         m0 = json.loads((Path(init) / "manifest.json").read_text())
         meta["init_from"] = {"path": str(init), **{k: m0.get(k) for k in ("ppo_updates", "env_steps",
                                                                           "train_wall_s")}}

@@ -38,10 +38,11 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from hoijax.envs.core import select_envs, take_envs
 from hoijax.experts.policy import (
     MLP,
+    MCPConfig,
     Normalizer,
     PolicyConfig,
     apply_policy,
-    init_policy,
+    init_any,
     normalize,
     update_normalizer,
 )
@@ -210,7 +211,7 @@ def agreed(flag: bool) -> bool:
     return bool(multihost_utils.broadcast_one_to_all(np.asarray(flag, np.int32)))
 
 
-def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: Mesh | None = None,
+def make_ppo(env, policy_cfg: PolicyConfig | MCPConfig, cfg: PPOConfig = PPOConfig(), mesh: Mesh | None = None,
              num_clips: int = 0, time_bins: int = 1):
     """(init(key) -> PPOState, update(PPOState[, data]) -> (PPOState, metrics)); update is jitted.
 
@@ -266,7 +267,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
 
     def init(key) -> PPOState:
         k_pol, k_val, k_env, k_run = jax.random.split(key, 4)
-        policy, norm = init_policy(k_pol, policy_cfg)
+        policy, norm = init_any(k_pol, policy_cfg)
         value = init_value(k_val, cfg, policy_cfg.obs_size)
         def reset_all(keys, data):
             return shard_envs(jax.vmap((env.bind(data) if bindable else env).reset)(keys))
@@ -298,7 +299,7 @@ def make_ppo(env, policy_cfg: PolicyConfig, cfg: PPOConfig = PPOConfig(), mesh: 
             obs = env_state.obs
             a, ex = apply_policy(s.policy, s.norm, obs, False, k_act, policy_cfg)
             v = value_fn(s.value, s.norm, obs)
-            nxt = step(env_state, a)
+            nxt = step(env_state, ex.get("env_action", a))  # an MCP composite's RL action is its weights
             reward = nxt.reward * cfg.reward_scale
             truncated = _truncated(nxt) if cfg.bootstrap_truncation else None
             if truncated is not None:  # "next": V of the state the episode ended in, before the reset replaces it
