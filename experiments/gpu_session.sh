@@ -24,7 +24,10 @@
 #   bash experiments/gpu_session.sh halt RUN...            # stop RUN (it saves) without packing
 #
 # FULL_ARGS adds (or, given later, overrides) train_expert.py options of the full-body run; FULL_CLIPS picks its
-# corpus clips (name parts). HOI_ARGS does the same for the HOI run (e.g. HOI_ARGS="--time-sampling 0.5": start times
+# corpus clips (name parts). FULL_PRIMITIVES (comma-separated shipped checkpoints, e.g.
+# "data/checkpoints/expert_full_body,data/checkpoints/expert_full_body_primitive1") makes it PHC+'s composite instead:
+# those primitives frozen, PPO on a [512, 256] composer (COMPOSER_ARGS, default "--lr 2e-5 --kl-threshold 0.01"),
+# value net and hazards from the shipped expert; its snapshots hold the primitives (about 9 MB each: KEPT=3). HOI_ARGS does the same for the HOI run (e.g. HOI_ARGS="--time-sampling 0.5": start times
 # drawn by failure within each clip, docs/EXPERTS.md, session 35; session 36 trained the shipped smallbox expert so).
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
@@ -174,6 +177,10 @@ full_init() {  # a new full-body run goes on from the shipped MJX-trained expert
   done
 }
 
+composite() {  # FULL_PRIMITIVES: the composer's options (docs/EXPERTS.md, session 46)
+  [ -n "${FULL_PRIMITIVES:-}" ] && echo "--primitives $FULL_PRIMITIVES --hidden 512,256 ${COMPOSER_ARGS:---lr 2e-5 --kl-threshold 0.01}"
+}
+
 warp_physics() {  # MuJoCo Warp where its pieces were carried (session 29: full body 157k env steps/s on an H100, 3x MJX);
   # both experts train in it (session 30: the HOI run in Warp steps and learns on the CPU, and the shipped HOI
   # expert scores alike in Warp and MuJoCo C)
@@ -204,7 +211,7 @@ start() {
   # 64 MiB carry of the `start` call
   [[ " $RUNS " == *" expert_full "* ]] && launch expert_full python3 experiments/train_expert.py --corpus "${FULL_CORPUS:-.devcarry/planner/corpus.npz}" \
     --run-dir "$R/expert_full" --envs 4096 --minutes 60 --ckpt-every 10 --lr 3e-6 --kl-threshold 0.03 --action residual --failure-sampling 0.5 \
-    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips $(full_init) $(warp_physics) ${FULL_ARGS:-}
+    --hidden 512,512,256 --value-hidden 512,256 --clips "$FULL_CLIPS" --balance-clips $(full_init) $(warp_physics) $(composite) ${FULL_ARGS:-}
   # HOI: the per-minibatch rule holds each update's KL near its threshold. At 0.016 the reward stayed flat for 27
   # updates; at 0.2 it rose 0.17 -> 0.21 in 80 (session 26, docs/EXPERTS.md)
   # RUNS names one HOI run per object as hoi_<object> (hoi_largetable, hoi_smallbox), its pack .devcarry/expert/hoi_<object>.npz

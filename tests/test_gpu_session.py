@@ -227,3 +227,19 @@ def test_kept_snapshots_come_back_with_kept_n(tmp_path):
     assert kept == ["update_0000200", "update_0000300"]
     assert got["expert_full/kept/update_0000300/weights.index.json"] == b'{"updates": 300}'
     assert "expert_full/weights.index.json" in got
+
+
+def test_full_primitives_makes_the_full_body_run_a_composite(tmp_path):
+    """FULL_PRIMITIVES: the composer's options after the run's own (argparse keeps the last --hidden, --lr), and
+    FULL_ARGS after those; without it the run is the plain expert's."""
+    def plan(**env):
+        r = subprocess.run(["bash", str(SCRIPT), "plan"], capture_output=True, text=True, timeout=60, cwd=tmp_path,
+                           env={**os.environ, "HOIJAX_RUNS": str(tmp_path / "runs"), "RUNS": "expert_full", **env})
+        assert r.returncode == 0, r.stderr
+        return next(ln for ln in r.stdout.splitlines() if ln.startswith("expert_full: ")).split()
+
+    cmd = plan(FULL_PRIMITIVES="p0,p1", FULL_ARGS="--keep-every 300")
+    i = cmd.index("--primitives")
+    assert cmd[i:i + 8] == ["--primitives", "p0,p1", "--hidden", "512,256", "--lr", "2e-5", "--kl-threshold", "0.01"]
+    assert cmd[-2:] == ["--keep-every", "300"]
+    assert "--primitives" not in plan() and plan()[plan().index("--hidden") + 1] == "512,512,256"
