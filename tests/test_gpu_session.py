@@ -240,6 +240,7 @@ def test_full_primitives_makes_the_full_body_run_a_composite(tmp_path):
 
     cmd = plan(FULL_PRIMITIVES="p0,p1", FULL_ARGS="--keep-every 300")
     i = cmd.index("--primitives")
-    assert cmd[i:i + 8] == ["--primitives", "p0,p1", "--hidden", "512,256", "--lr", "2e-5", "--kl-threshold", "0.01"]
+    assert cmd[i:i + 8] == ["--primitives", "p0,p1", "--hidden", "512,256", "--lr", "2e-5",
+                            "--kl-threshold", "0.01"]
     assert cmd[-2:] == ["--keep-every", "300"]
     assert "--primitives" not in plan() and plan()[plan().index("--hidden") + 1] == "512,512,256"

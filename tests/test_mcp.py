@@ -131,3 +131,35 @@ def test_a_shipped_composite_loads_and_a_run_goes_on_from_it(primitives):
 def test_mcp_config_refuses_no_primitives():
     with pytest.raises(ValueError, match="num_primitives 0"):
         MCPConfig(num_primitives=0)
+
+
+def test_composite_weights_reads_the_composer_on_the_reference(tmp_path, data_root):
+    """experiments/composite_weights.py on the shipped full-body primitives, composed one-hot on each in turn:
+    the composer's weights read on the DeepMimic jump's reference states are that one-hot (its kernel is zero)."""
+    import importlib.util
+
+    from hoijax.cli import load_named_clip
+    from hoijax.experts.policy import init_mcp
+    from hoijax.experts.shipped import CHECKPOINTS, load_expert
+    from hoijax.train.expert import init_composite
+    from hoijax.train.ppo import PPOState, init_value
+
+    prims = (CHECKPOINTS / "expert_full_body", CHECKPOINTS / "expert_full_body_primitive1")
+    p0 = load_expert(prims[0])[0]
+    mcfg = MCPConfig(obs_size=p0.obs_size, action_size=p0.action_size, num_primitives=2, hidden=(8,),
+                     activation=p0.activation, ending_activation=False, primitive_hidden=tuple(p0.hidden))
+    cfg = dataclasses.replace(PPO, value_hidden=(8,))
+    spec = importlib.util.spec_from_file_location("composite_weights", "experiments/composite_weights.py")
+    cw = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cw)
+    clip = load_named_clip("deepmimic_jump")
+    for lead in (0, 1):
+        policy, norm = init_mcp(jax.random.PRNGKey(0), mcfg)
+        s = PPOState(policy, init_value(jax.random.PRNGKey(1), cfg, mcfg.obs_size), norm, None, None,
+                     jax.random.PRNGKey(2), jp.zeros((), jp.int32), jp.zeros((), jp.float32))
+        s, fits = init_composite(s, prims, None, cfg.value_hidden, lead, lambda m: None)
+        out = _ship(tmp_path, f"lead{lead}", s, mcfg, cfg)
+        w = cw.reference_weights(out, [clip], every=20)["deepmimic_jump"]
+        np.testing.assert_allclose(w, np.eye(2)[lead], atol=1e-3)
+    with pytest.raises(ValueError, match="not an MCP composite"):
+        cw.reference_weights(prims[0], [clip])
