@@ -37,10 +37,6 @@ def expert_family(kind: str) -> str:
     return fam
 
 
-def _policy_config(d: dict) -> PolicyConfig | MCPConfig:
-    return config_from_dict(d)
-
-
 def plot_curve(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib
 
@@ -115,7 +111,7 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     if not checkpoint.exists(run_dir, name):
         raise FileNotFoundError(f"{run_dir} holds no expert checkpoint (weights.index.json or ppo.index.json)")
     meta = json.loads((run_dir / f"{name}.index.json").read_text())["meta"]
-    pcfg = _policy_config(meta["policy"])
+    pcfg = config_from_dict(meta["policy"])
     policy, norm = init_any(jax.random.PRNGKey(0), pcfg)
     value_hidden = meta.get("config", {}).get("ppo", {}).get("value_hidden")
     template = {"policy": policy, "norm": norm, "updates": np.zeros((), np.int32),
@@ -216,7 +212,7 @@ def load_expert(path: Path) -> tuple[PolicyConfig | MCPConfig, dict, Normalizer,
     if manifest["layout"] != LAYOUT[fam]:
         raise ValueError(f"{path}: layout {manifest['layout']} differs from this code's {LAYOUT[fam]}")
     blob = serialization.msgpack_restore((path / "policy.msgpack").read_bytes())
-    pcfg = _policy_config(json.loads(blob["config"]))
+    pcfg = config_from_dict(json.loads(blob["config"]))
     template, _ = init_any(jax.random.PRNGKey(0), pcfg)
     from hoijax.train.checkpoint import cast_floats
 
