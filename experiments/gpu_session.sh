@@ -27,7 +27,8 @@
 # corpus clips (name parts). FULL_PRIMITIVES (comma-separated shipped checkpoints, e.g.
 # "data/checkpoints/expert_full_body,data/checkpoints/expert_full_body_primitive1") makes it PHC+'s composite instead:
 # those primitives frozen, PPO on a [512, 256] composer (COMPOSER_ARGS, default "--lr 2e-5 --kl-threshold 0.01"),
-# value net and hazards from the shipped expert; its snapshots hold the primitives (about 9 MB each: KEPT=3). HOI_ARGS does the same for the HOI run (e.g. HOI_ARGS="--time-sampling 0.5": start times
+# value net and hazards from the shipped expert; its snapshots hold the primitives (11 MB each: KEPT=3 packs
+# 44 MB with the weights). HOI_ARGS adds options to the HOI run as FULL_ARGS does (e.g. HOI_ARGS="--time-sampling 0.5": start times
 # drawn by failure within each clip, docs/EXPERTS.md, session 35; session 36 trained the shipped smallbox expert so).
 # PLANNER_ARGS adds train_planner.py options to a new planner run (e.g. the constraint arm of docs/PLANNING.md:
 # "--init-from data/checkpoints/planner --constraint-prob 0.5", with no .devcarry/resume/planner carried).
