@@ -23,14 +23,12 @@ from hoijax.atomic import write_bytes
 def reference_weights(checkpoint: Path, clips, every: int = 5) -> dict[str, np.ndarray]:
     """name -> (P,) mean composer weights over the clip's reference states (every `every`-th frame)."""
     import jax
-    import jax.numpy as jp
     import mujoco
 
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.clip import kinematics
     from hoijax.data.library import build_library
-    from hoijax.envs.contacts import mujoco_body_contacts
-    from hoijax.eval.imitation import mj_view, reference_state
+    from hoijax.eval.imitation import mj_step_info, mj_view, reference_state
     from hoijax.experts.policy import MCPConfig, apply_policy
     from hoijax.experts.shipped import load_expert
     from hoijax.train.expert import make_env
@@ -53,10 +51,7 @@ def reference_weights(checkpoint: Path, clips, every: int = 5) -> dict[str, np.n
         ws = []
         for n in range(0, clip.num_frames - 1, every):
             reference_state(m, d, clip, kin, n)
-            c = mujoco_body_contacts(env.contact_index, m, d)
-            info = {"clip": jp.zeros((), jp.int32), "t0": jp.zeros(()), "step": jp.asarray(n, jp.int32),
-                    "contacts": {k: jp.asarray(v) for k, v in c.items()}}
-            ws.append(np.asarray(weights(lib, mj_view(d), info)))
+            ws.append(np.asarray(weights(lib, mj_view(d), mj_step_info(env, m, d, n))))
         out[clip.name] = np.mean(ws, 0)
     return out
 

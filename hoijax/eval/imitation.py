@@ -216,16 +216,26 @@ def mj_view(d: mujoco.MjData) -> _MjView:
     return _MjView(d.xpos.copy(), d.xquat.copy(), d.cvel.copy(), d.subtree_com.copy(), d.qvel.copy())
 
 
+def mj_step_info(env, m: mujoco.MjModel, d: mujoco.MjData, n: int) -> dict:
+    """The env's per-step info of a one-clip library at control step n, for the MuJoCo C state d: what its
+    `observation` reads besides the state (the clock and the body contacts)."""
+    import jax.numpy as jp
+
+    from hoijax.envs.contacts import mujoco_body_contacts
+
+    c = mujoco_body_contacts(env.contact_index, m, d)
+    return {"clip": jp.zeros((), jp.int32), "t0": jp.zeros(()), "step": jp.asarray(n, jp.int32),
+            "contacts": {k: jp.asarray(v) for k, v in c.items()}}
+
+
 def policy_controller(env, pcfg, policy, norm):
     """Controller for `evaluate_clip`: the expert's deterministic action from the env's own observation
     of the MuJoCo C state (the same pure functions as in MJX training), mapped to PD targets by the env.
     Play it on `env.mj_model`."""
     import jax
-    import jax.numpy as jp
 
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.data.library import build_library
-    from hoijax.envs.contacts import mujoco_body_contacts
     from hoijax.experts.policy import env_action
 
     @jax.jit
@@ -237,10 +247,7 @@ def policy_controller(env, pcfg, policy, norm):
         lib = build_library([clip], fitted_skeleton().offsets)
 
         def act(n, d):
-            c = mujoco_body_contacts(env.contact_index, m, d)
-            info = {"clip": jp.zeros((), jp.int32), "t0": jp.zeros(()), "step": jp.asarray(n, jp.int32),
-                    "contacts": {k: jp.asarray(v) for k, v in c.items()}}
-            return np.asarray(act_fn(lib, mj_view(d), info))
+            return np.asarray(act_fn(lib, mj_view(d), mj_step_info(env, m, d, n)))
 
         return act
 

@@ -354,11 +354,10 @@ def run_policy_config(env, cfg: ExpertRunConfig, run_dir: Path, init: Path | Non
 
     if cfg.primitives:
         return composite_config(env, cfg)
-    saved = checkpoint.meta_of(run_dir, "weights") or checkpoint.meta_of(run_dir, "ppo") or {}
-    shipped = json.loads((Path(init) / "manifest.json").read_text()) if init is not None else {}
-    for d in (saved.get("policy"), None if saved else shipped.get("policy")):
-        if d and "num_primitives" in d:
-            return config_from_dict(d)
+    saved = checkpoint.meta_of(run_dir, "weights") or checkpoint.meta_of(run_dir, "ppo")
+    source = saved or (json.loads((Path(init) / "manifest.json").read_text()) if init is not None else {})
+    if "num_primitives" in source.get("policy", {}):  # the saved run's policy, else the shipped one's
+        return config_from_dict(source["policy"])
     return PolicyConfig(obs_size=env.observation_size, action_size=env.action_size, hidden=cfg.hidden,
                         activation="silu")
 
