@@ -46,13 +46,17 @@ def _export(argv) -> int:
     p.add_argument("--out", type=Path, required=True, help="e.g. data/checkpoints/expert_full_body")
     p.add_argument("--card", required=True, help="the machine that trained it, e.g. '2-core CPU (MuJoCo C)'")
     p.add_argument("--metrics", type=Path, default=None, help="a JSON file of eval-expert results to record")
+    p.add_argument("--primitive-dirs", default=None,
+                   help="a composite's shipped primitive folders, comma-separated, in order: the export names them "
+                        "(relative path, sha256) instead of storing their weights again")
     a = p.parse_args(argv)
     import json
 
     from hoijax.experts.shipped import export_expert
 
     metrics = json.loads(a.metrics.read_text()) if a.metrics else None
-    print(export_expert(a.run_dir, a.out, a.card, metrics))
+    dirs = [Path(d) for d in a.primitive_dirs.split(",")] if a.primitive_dirs else None
+    print(export_expert(a.run_dir, a.out, a.card, metrics, primitive_dirs=dirs))
     return 0
 
 

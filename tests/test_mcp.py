@@ -128,6 +128,78 @@ def test_a_shipped_composite_loads_and_a_run_goes_on_from_it(primitives):
         composite_config(Reach2D(), ExpertRunConfig(hidden=(16,), primitives=(str(out),)))
 
 
+def test_a_composite_exported_by_reference_loads_its_primitives_from_their_folders(primitives):
+    """export_expert(primitive_dirs=...) stores no primitive weights: it names the folders (relative path, sha256),
+    and load_expert reads them back to the same env action; a folder that is not the composite's primitive, a
+    changed primitive file and a missing one are refused."""
+    import shutil
+
+    from hoijax.experts.shipped import export_expert, load_expert
+
+    tmp, good, bad, _ = primitives
+    mcfg, s, update, _, _ = _composite(good, bad, lead=0)
+    s, _ = update(s)
+    embedded = _ship(tmp, "composite_embedded", s, mcfg)
+    run = tmp / "run_composite_embedded"
+    with pytest.raises(ValueError, match="does not hold the composite's primitive 0"):
+        export_expert(run, tmp / "composite_wrong", "cpu (test)", primitive_dirs=[bad, good])
+    with pytest.raises(ValueError, match="1 primitive folders for a composite of 2"):
+        export_expert(run, tmp / "composite_wrong", "cpu (test)", primitive_dirs=[good])
+    out = export_expert(run, tmp / "ref" / "composite", "cpu (test)", primitive_dirs=[good, bad])
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert [r["path"] for r in manifest["primitive_refs"]] == ["../../good", "../../bad"]
+    assert (out / "policy.msgpack").stat().st_size < 0.5 * (embedded / "policy.msgpack").stat().st_size
+    obs = jax.random.normal(jax.random.PRNGKey(8), (3, 4))
+    want = env_action(*load_expert(embedded)[1:3], obs, mcfg)
+    got_cfg, p, n, _ = load_expert(out)
+    np.testing.assert_array_equal(env_action(p, n, obs, got_cfg), want)
+    moved = tmp / "moved"  # a copy whose first primitive is another policy under the same name
+    shutil.copytree(tmp / "ref", moved / "ref")
+    shutil.copytree(bad, moved / "good")
+    with pytest.raises(ValueError, match="differs from the one it was trained with"):
+        load_expert(moved / "ref" / "composite")
+    shutil.rmtree(moved / "good")
+    shutil.copytree(good, moved / "good")  # the right first primitive, and no second one
+    with pytest.raises(FileNotFoundError, match="its primitive ../../bad"):
+        load_expert(moved / "ref" / "composite")
+
+
+def test_a_composite_grows_by_a_primitive_and_first_acts_as_before(primitives):
+    """PHC's progressive step: a composite of (good, bad, new) started from the shipped (good, bad) composite keeps
+    its composer, normaliser, value net and counters, gives the new primitive weight 0, so it acts exactly as the
+    shipped one; one whose first primitives are not the shipped composite's is refused."""
+    from hoijax.experts.shipped import load_expert
+    from hoijax.train.expert import ExpertRunConfig, composite_config, init_composite, is_composite
+
+    tmp, good, bad, _ = primitives
+    mcfg, s, update, _, _ = _composite(good, bad, lead=1)
+    for _ in range(3):
+        s, _ = update(s)
+    two = _ship(tmp, "composite_two", s, mcfg)
+    new = _ship(tmp, "new", make_ppo(Reach2D(), PRIM, PPO)[0](jax.random.PRNGKey(11)))
+    assert is_composite(two) and not is_composite(good) and not is_composite(None)
+    run = ExpertRunConfig(ppo=PPO, hidden=(16,), primitives=tuple(map(str, (good, bad, new))), composer_log_std=-1.0)
+    cfg3 = composite_config(Reach2D(), run)
+    init3, update3 = make_ppo(Reach2D(), cfg3, PPO)
+    lines = []
+    g, fits = init_composite(init3(jax.random.PRNGKey(1)), run.primitives, two, PPO.value_hidden, log=lines.append)
+    assert fits and "grown from the composite" in lines[0] and int(g.updates) == 3
+    c2, p2, n2, _ = load_expert(two)
+    obs = jax.random.normal(jax.random.PRNGKey(6), (7, 4))
+    w2 = apply_policy(p2, n2, obs, True, None, c2)[0]
+    w3 = apply_policy(g.policy, g.norm, obs, True, None, cfg3)[0]
+    np.testing.assert_allclose(w3[:, :2], w2, atol=1e-6)
+    np.testing.assert_array_equal(w3[:, 2], 0.0)
+    np.testing.assert_allclose(env_action(g.policy, g.norm, obs, cfg3), env_action(p2, n2, obs, c2), atol=1e-6)
+    g, m = update3(g)  # and it trains on
+    assert int(g.updates) == 4 and np.isfinite(float(m["reward"]))
+    swapped = dataclasses.replace(run, primitives=tuple(map(str, (bad, good, new))))
+    with pytest.raises(ValueError, match="are not the first 2"):
+        init_composite(init3(jax.random.PRNGKey(1)), swapped.primitives, two, PPO.value_hidden)
+    with pytest.raises(ValueError, match="grows only into more than 2"):
+        init_composite(s, (str(good), str(bad)), two, PPO.value_hidden)
+
+
 def test_mcp_config_refuses_no_primitives():
     with pytest.raises(ValueError, match="num_primitives 0"):
         MCPConfig(num_primitives=0)

@@ -101,9 +101,11 @@ def _with_rate(rows: list[dict], start_steps: int = 0) -> list[dict]:
 
 
 def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None = None,
-                  store_dtype: str = "float16") -> Path:
+                  store_dtype: str = "float16", primitive_dirs: list[Path] | None = None) -> Path:
     """Write the shippable policy of a run (its `weights` or `ppo` checkpoint; MLP weights stored as
-    `store_dtype`, the normaliser as float32) with manifest and curve."""
+    `store_dtype`, the normaliser as float32) with manifest and curve. An MCP composite's primitives are stored
+    in it, or, given `primitive_dirs` (their shipped folders, checked to hold the run's very primitives), named
+    by relative path and sha256 instead (`primitive_refs`), so the repository holds no weights twice."""
     from hoijax.train import checkpoint
 
     run_dir, out_dir = Path(run_dir), Path(out_dir)
@@ -125,11 +127,16 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
     policy_sd = serialization.to_state_dict(jax.device_get(tree["policy"]))
     # an MCP composite's primitive normalisers stay float32 like the policy's own (a variance 1e-6: 0 in float16)
     prim_norm = policy_sd.pop("primitive_norm", None)
-    blob = {"policy": checkpoint.cast_floats(policy_sd, np.dtype(store_dtype)),
-            "norm": {k: np.asarray(getattr(tree["norm"], k)) for k in ("mean", "var", "count")},
+    blob = {"norm": {k: np.asarray(getattr(tree["norm"], k)) for k in ("mean", "var", "count")},
             "config": json.dumps(dataclasses.asdict(pcfg))}
-    if prim_norm is not None:
+    refs = None
+    if primitive_dirs is not None:
+        refs = primitive_refs(policy_sd, prim_norm, pcfg, [Path(d) for d in primitive_dirs], out_dir,
+                              np.dtype(store_dtype))
+        policy_sd.pop("primitives")
+    elif prim_norm is not None:
         blob["primitive_norm"] = checkpoint.cast_floats(prim_norm, np.float32)
+    blob["policy"] = checkpoint.cast_floats(policy_sd, np.dtype(store_dtype))
     if value_hidden is not None:
         blob["value"] = checkpoint.cast_floats(serialization.to_state_dict(jax.device_get(tree["value"])),
                                                np.dtype(store_dtype))
@@ -157,6 +164,7 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
                 "init_from": meta.get("init_from"),
                 # an MCP composite's frozen primitives: where they came from and what they cost
                 **({"primitives": meta["primitives"]} if meta.get("primitives") else {}),
+                **({"primitive_refs": refs} if refs is not None else {}),
                 "metrics": metrics or {}, "date": time.strftime("%Y-%m-%d"), "card": card,
                 "stored_dtype": str(np.dtype(store_dtype)),
                 "action": meta.get("config", {}).get("action", "absolute")}
@@ -164,6 +172,56 @@ def export_expert(run_dir: Path, out_dir: Path, card: str, metrics: dict | None 
         write_bytes(out_dir / "clip_sampling.json", (run_dir / "clip_sampling.json").read_bytes())
     write_bytes(out_dir / "manifest.json", json.dumps(manifest, indent=1).encode())
     return out_dir
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def primitive_refs(policy_sd: dict, prim_norm: dict | None, pcfg, dirs: list[Path], out_dir: Path,
+                   store_dtype) -> list[dict]:
+    """[{path (relative to out_dir), sha256 of its policy.msgpack}] of the shipped primitive folders `dirs`,
+    after checking that they hold the composite's primitives, in order, as stored (`store_dtype`)."""
+    import os
+
+    if not isinstance(pcfg, MCPConfig):
+        raise ValueError("primitive folders were given, but the run's policy is not an MCP composite")
+    if len(dirs) != pcfg.num_primitives:
+        raise ValueError(f"{len(dirs)} primitive folders for a composite of {pcfg.num_primitives} primitives")
+    refs = []
+    for i, d in enumerate(dirs):
+        _, params, norm, _ = load_expert(d)
+        want = jax.tree.map(lambda x: np.asarray(x)[i], policy_sd["primitives"])  # noqa: B023
+        got = serialization.to_state_dict(params["mlp"])
+        same = jax.tree.map(lambda a, b: np.array_equal(np.asarray(a, store_dtype), np.asarray(b, store_dtype)),
+                            want, got)
+        norm_same = prim_norm is None or all(np.array_equal(np.asarray(prim_norm[k])[i], np.asarray(
+            getattr(norm, k), np.float32)) for k in ("mean", "var"))
+        if not all(jax.tree.leaves(same)) or not norm_same:
+            raise ValueError(f"primitive {i}: {d} does not hold the composite's primitive {i}")
+        refs.append({"path": os.path.relpath(Path(d).resolve(), Path(out_dir).resolve()),
+                     "sha256": _sha256(Path(d) / "policy.msgpack")})
+    return refs
+
+
+def _referenced_primitives(path: Path, refs: list[dict]) -> tuple[dict, dict]:
+    """(primitives' stacked MLP params, their stacked normaliser) as state dicts, from the folders a composite
+    names (`primitive_refs`), each checked against its recorded sha256."""
+    from hoijax.experts.policy import stack_normalizers
+
+    loaded = []
+    for r in refs:
+        d = (path / r["path"]).resolve()
+        if not (d / "policy.msgpack").exists():
+            raise FileNotFoundError(f"{path}: its primitive {r['path']} ({d}) is missing")
+        if _sha256(d / "policy.msgpack") != r["sha256"]:
+            raise ValueError(f"{path}: its primitive {d} differs from the one it was trained with (sha256)")
+        loaded.append(load_expert(d))
+    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x, np.float32) for x in xs]),
+                           *[serialization.to_state_dict(got[1]["mlp"]) for got in loaded])
+    return stacked, serialization.to_state_dict(stack_normalizers([got[2] for got in loaded]))
 
 
 def _value_template(value_hidden, obs_size: int) -> dict:
@@ -217,7 +275,9 @@ def load_expert(path: Path) -> tuple[PolicyConfig | MCPConfig, dict, Normalizer,
     from hoijax.train.checkpoint import cast_floats
 
     policy_sd = cast_floats(blob["policy"], np.float32)
-    if "primitive_norm" in blob:
+    if "primitive_refs" in manifest:  # a composite that names its primitives' folders (export's primitive_dirs)
+        policy_sd["primitives"], policy_sd["primitive_norm"] = _referenced_primitives(path, manifest["primitive_refs"])
+    elif "primitive_norm" in blob:
         policy_sd["primitive_norm"] = blob["primitive_norm"]
     policy = serialization.from_state_dict(template, policy_sd)
     n = blob["norm"]

@@ -367,26 +367,68 @@ def init_composite(s: PPOState, primitives, init: Path | None, value_hidden: tup
     """`s` (an MCP composite's fresh state) with the shipped `primitives` put in, each with its own normaliser;
     the composer's last layer zero but for a bias one-hot on primitive `lead`, so the composite first acts as that
     primitive; the lead's normaliser for the composer; and the value net of `init` when it has these widths (then
-    True). The counters start at 0: the composer is a new policy (the primitives' own are in the run's meta)."""
+    True). The counters start at 0: the composer is a new policy (the primitives' own are in the run's meta).
+    An `init` that is itself a composite over the first of `primitives` is grown instead (`_grown_composer`):
+    its composer, normaliser and counters go on, and each added primitive starts at weight 0."""
     from hoijax.experts.policy import stack_normalizers
     from hoijax.experts.shipped import load_expert, load_value
 
     loaded = [load_expert(Path(p)) for p in primitives]
     stacked = jax.tree.map(lambda *xs: jp.stack([jp.asarray(x) for x in xs]), *[got[1]["mlp"] for got in loaded])
-    comp = {**s.policy["composer"]}
-    comp["mu"] = {"kernel": jp.zeros_like(comp["mu"]["kernel"]),
-                  "bias": jp.zeros_like(comp["mu"]["bias"]).at[lead].set(1.0)}
     like = lambda template, tree: jax.tree.map(lambda t, x: jp.asarray(x, t.dtype), template, tree)  # noqa: E731
-    policy = {**s.policy, "composer": comp, "primitives": like(s.policy["primitives"], stacked),
+    if is_composite(init):
+        comp, norm, counters = _grown_composer(s, Path(init), primitives, stacked)
+        s = s.replace(**counters)
+        how = f"grown from the composite {init} (update {int(s.updates)}; the added ones weigh 0)"
+    else:
+        comp = {**s.policy["composer"]}
+        comp["mu"] = {"kernel": jp.zeros_like(comp["mu"]["kernel"]),
+                      "bias": jp.zeros_like(comp["mu"]["bias"]).at[lead].set(1.0)}
+        norm, how = loaded[lead][2], f"led by {primitives[lead]}"
+    policy = {**s.policy, "composer": like(s.policy["composer"], comp),
+              "primitives": like(s.policy["primitives"], stacked),
               "primitive_norm": like(s.policy["primitive_norm"], stack_normalizers([got[2] for got in loaded]))}
-    s = s.replace(policy=policy, norm=like(s.norm, loaded[lead][2]))
+    s = s.replace(policy=policy, norm=like(s.norm, norm))
     value = load_value(init) if init is not None else None
     fits = value is not None and tuple(value[0]) == tuple(value_hidden)
     if fits:
         s = s.replace(value=like(s.value, value[1]))
-    log(f"[expert] composite of {len(loaded)} frozen primitives ({', '.join(map(str, primitives))}), led by "
-        f"{primitives[lead]}; {'the value net of ' + str(init) if fits else 'a fresh value net'}")
+    log(f"[expert] composite of {len(loaded)} frozen primitives ({', '.join(map(str, primitives))}), {how}; "
+        f"{'the value net of ' + str(init) if fits else 'a fresh value net'}")
     return s, fits
+
+
+def is_composite(path: Path | str | None) -> bool:
+    """Whether the shipped checkpoint at `path` is an MCP composite (its manifest's policy has primitives)."""
+    if path is None:
+        return False
+    return "num_primitives" in json.loads((Path(path) / "manifest.json").read_text()).get("policy", {})
+
+
+def _grown_composer(s: PPOState, init: Path, primitives, stacked) -> tuple[dict, object, dict]:
+    """(composer, its normaliser, counters) of the shipped composite `init` for a composite of more primitives
+    whose first ones are init's: its composer with a zero kernel column and zero bias for each added primitive,
+    so the grown composite first acts exactly as `init` (PHC's progressive step: a new primitive joins at 0)."""
+    from hoijax.experts.shipped import load_expert
+
+    icfg, ipol, inorm, manifest = load_expert(init)
+    n, m = icfg.num_primitives, len(primitives)
+    if n >= m:
+        raise ValueError(f"{init}: a composite of {n} primitives grows only into more than {n}, got {m}")
+    widths = [np.shape(x) for x in jax.tree.leaves({k: v for k, v in s.policy["composer"].items() if k != "mu"})]
+    if widths != [np.shape(x) for x in jax.tree.leaves({k: v for k, v in ipol["composer"].items() if k != "mu"})]:
+        raise ValueError(f"{init}: its composer (hidden {list(icfg.hidden)}) differs from this run's")
+    for i, (a, b) in enumerate(zip(jax.tree.leaves(stacked), jax.tree.leaves(ipol["primitives"]), strict=True)):
+        if not np.array_equal(np.asarray(a[:n], np.float32), np.asarray(b, np.float32)):
+            raise ValueError(f"{init}: its {n} primitives are not the first {n} of {', '.join(map(str, primitives))} "
+                             f"(leaf {i} differs)")
+    mu = ipol["composer"]["mu"]
+    comp = {**ipol["composer"], "mu": {
+        "kernel": jp.concatenate([jp.asarray(mu["kernel"]), jp.zeros((mu["kernel"].shape[0], m - n))], 1),
+        "bias": jp.concatenate([jp.asarray(mu["bias"]), jp.zeros((m - n,))])}}
+    counters = {"updates": jp.asarray(manifest["ppo_updates"], jp.int32),
+                "env_steps": jp.asarray(manifest["env_steps"], s.env_steps.dtype)}
+    return comp, inorm, counters
 
 
 def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=print) -> ExpertRunConfig:
@@ -402,7 +444,9 @@ def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=pr
         value = load_value(init)
         fits = value is not None and tuple(value[0]) == tuple(cfg.ppo.value_hidden)
         # a new composite's counters start at 0 (init_composite); otherwise the run goes on from init's count
-        start = 0 if cfg.primitives else json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"]
+        # (a grown one's go on from the composite it grew from)
+        grows = not cfg.primitives or is_composite(init)
+        start = json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"] if grows else 0
         frozen = 0 if fits and not cfg.refit_value else start + cfg.value_warmup
         if frozen:
             log(f"[expert] the policy is held until update {frozen} while "
@@ -475,7 +519,7 @@ def train_expert(run_dir: Path, env, clip_names: list[str], cfg: ExpertRunConfig
         source = json.loads((Path(init) / "manifest.json").read_text()) if fresh and init is not None else saved
         if source.get("primitives"):
             meta["primitives"] = source["primitives"]
-    if fresh and init is not None and not cfg.primitives:  # what the run stands on, for the export's totals
+    if fresh and init is not None and (not cfg.primitives or is_composite(init)):  # for the export's totals
         m0 = json.loads((Path(init) / "manifest.json").read_text())
         meta["init_from"] = {"path": str(init), **{k: m0.get(k) for k in ("ppo_updates", "env_steps",
                                                                           "train_wall_s")}}
