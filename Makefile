@@ -97,14 +97,18 @@ gpu-wheels:
 	  --platform manylinux_2_34_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
 	  -d .whl $(GPU_WHEELS)
 	$(PY) experiments/slim_wheels.py .whl
+	# MuJoCo's wheel (8 MB) in a call of its own: the tracked tree (55 MB since session 47) and all the
+	# wheels (12 MB) pass the 64 MiB a call may carry
+	mkdir -p .whl_mujoco && mv .whl/mujoco-[0-9]*.whl .whl_mujoco/
 
 # MuJoCo Warp for the GPU (EnvConfig.impl = "warp"): warp-lang without its CPU compiler, examples and tests,
 # xz-packed (83 MB) and split in pieces of WARP_PIECE bytes: a call carries at most 64 MiB, the tracked tree included
-# (47 MiB since session 34 shipped a second HOI expert, hence 6 pieces of 14 MB). Each call carries one
+# (47 MiB since session 34 shipped a second HOI expert; 55 MB since session 47's composite, hence 10 pieces of
+# 9 MB). Each call carries one
 # .devcarry/warp_partN (`gpu_session.sh warp-part`) on the same warm machine; the wheels come in a call of their own
 # (docs/BENCHMARKS.md).
 WARP_VERSION = 1.18.0
-WARP_PIECE ?= 14000000
+WARP_PIECE ?= 9000000
 gpu-warp:
 	rm -rf .devcarry/warp_build .devcarry/warp_part*
 	mkdir -p .devcarry/warp_build

@@ -126,7 +126,42 @@ def _script(cwd: Path, root: Path, *args, **env) -> subprocess.CompletedProcess:
     return subprocess.run(["bash", str(SCRIPT), *args], capture_output=True, text=True, timeout=120, cwd=cwd,
                           env={**os.environ, "HOIJAX_RUNS": str(root / "runs"), "OUT": str(root / "out"),
                                "HOIJAX_PIECES": str(root / "device"), "HOIJAX_JAX_CACHE": str(cwd / "jaxcache"),
-                               "WARP_CACHE_PATH": str(cwd / "warpcache"), "CACHE_PIECE": "4000", **env})
+                               "WARP_CACHE_PATH": str(cwd / "warpcache"), "CACHE_PIECE": "4000",
+                               "HOIJAX_SITE": str(root / "site"), **env})
+
+
+def _wheel(folder: Path, name: str, version: str) -> Path:
+    """A minimal real wheel of one empty package `name` (what pip needs: METADATA, WHEEL, RECORD)."""
+    import zipfile
+
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}-{version}-py3-none-any.whl"
+    info = f"{name}-{version}.dist-info"
+    files = {f"{name}/__init__.py": "", f"{info}/METADATA": f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n",
+             f"{info}/WHEEL": "Wheel-Version: 1.0\nGenerator: test\nRoot-Is-Purelib: true\nTag: py3-none-any\n"}
+    files[f"{info}/RECORD"] = "".join(f"{k},,\n" for k in files) + f"{info}/RECORD,,\n"
+    with zipfile.ZipFile(path, "w") as z:
+        for k, v in files.items():
+            z.writestr(k, v)
+    return path
+
+
+def test_the_wheels_come_in_two_calls_and_install_once_both_have_come(tmp_path):
+    """make gpu-wheels puts MuJoCo's wheel in .whl_mujoco (the tree and all wheels pass a call's 64 MiB): a
+    warp-part call with it alone installs nothing, the next with .whl installs both; start without them refuses."""
+    device = tmp_path / "device_tree"
+    _wheel(device / ".whl_mujoco", "mujoco", "3.17.0")
+    r = _script(device, tmp_path, "warp-part")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert not (tmp_path / "site" / "mujoco").exists()
+    shutil.rmtree(device / ".whl_mujoco")
+    _wheel(device / ".whl", "brax", "0.14.2")
+    r = _script(device, tmp_path, "warp-part")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "site" / "mujoco" / "__init__.py").exists() and (tmp_path / "site" / "brax").exists()
+    bare = tmp_path / "bare"
+    r = _script(bare, bare, "start", "10", RUNS="expert_full")
+    assert r.returncode == 1 and "carry .whl_mujoco and .whl" in r.stdout
 
 
 def test_compile_caches_come_back_in_pieces_and_install_once_all_have_come(tmp_path):

@@ -216,7 +216,7 @@ def test_composite_weights_reads_the_composer_on_the_reference(tmp_path, data_ro
     from hoijax.train.expert import init_composite
     from hoijax.train.ppo import PPOState, init_value
 
-    prims = (CHECKPOINTS / "expert_full_body", CHECKPOINTS / "expert_full_body_primitive1")
+    prims = (CHECKPOINTS / "expert_full_body_primitive0", CHECKPOINTS / "expert_full_body_primitive1")
     p0 = load_expert(prims[0])[0]
     mcfg = MCPConfig(obs_size=p0.obs_size, action_size=p0.action_size, num_primitives=2, hidden=(8,),
                      activation=p0.activation, ending_activation=False, primitive_hidden=tuple(p0.hidden))

@@ -40,7 +40,7 @@ def _keep(run: Path, updates: int, policy, norm, manifest) -> None:
 
 
 def test_ranked_best_first_and_cached(tmp_path, capsys):
-    _, policy, norm, manifest = load_expert(CHECKPOINTS / "expert_full_body")
+    _, policy, norm, manifest = load_expert(CHECKPOINTS / "expert_full_body_primitive0")
     broken = jax.tree.map(lambda w: w + 3.0 * jp.sign(w), policy)  # every weight pushed 3 off: flails and falls
     run = tmp_path / "run"
     _keep(run, 1, broken, norm, manifest)
