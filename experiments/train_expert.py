@@ -47,8 +47,8 @@ def _export(argv) -> int:
     p.add_argument("--card", required=True, help="the machine that trained it, e.g. '2-core CPU (MuJoCo C)'")
     p.add_argument("--metrics", type=Path, default=None, help="a JSON file of eval-expert results to record")
     p.add_argument("--primitive-dirs", default=None,
-                   help="a composite's shipped primitive folders, comma-separated, in order: the export names them "
-                        "(relative path, sha256) instead of storing their weights again")
+                   help="a composite's shipped primitive folders, comma-separated, in order: the export names "
+                        "them (relative path, sha256) instead of storing their weights again")
     a = p.parse_args(argv)
     import json
 

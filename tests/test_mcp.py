@@ -178,7 +178,8 @@ def test_a_composite_grows_by_a_primitive_and_first_acts_as_before(primitives):
     two = _ship(tmp, "composite_two", s, mcfg)
     new = _ship(tmp, "new", make_ppo(Reach2D(), PRIM, PPO)[0](jax.random.PRNGKey(11)))
     assert is_composite(two) and not is_composite(good) and not is_composite(None)
-    run = ExpertRunConfig(ppo=PPO, hidden=(16,), primitives=tuple(map(str, (good, bad, new))), composer_log_std=-1.0)
+    run = ExpertRunConfig(ppo=PPO, hidden=(16,), primitives=tuple(map(str, (good, bad, new))),
+                          composer_log_std=-1.0)
     cfg3 = composite_config(Reach2D(), run)
     init3, update3 = make_ppo(Reach2D(), cfg3, PPO)
     lines = []

@@ -154,7 +154,8 @@ def test_ppo_learns_to_reach():
 
 
 def test_two_devices_match_one():
-    """The env batch split over 2 (forced CPU) devices gives the single-device result (issue: multi-GPU)."""
+    """The env batch split over 2 (forced CPU) devices gives the single-device result (issue: multi-GPU), for a
+    Gaussian MLP and for an MCP composite."""
     import json
     import os
     import subprocess
@@ -170,6 +171,9 @@ def test_two_devices_match_one():
     # minibatches' 16 samples; of two devices each holds 8 samples of a minibatch (and 4 envs), none all 16
     assert res["hidden_rows"] == [[8, 16], [8]], res["hidden_rows"]
     assert res["max_param_diff"] < 1e-5 and abs(res["reward"][0] - res["reward"][1]) < 1e-5
+    # PHC+'s composite trains the same way: its composer's update on 2 devices is the one on 1
+    assert res["mcp_shards"] == 2 and res["mcp_max_param_diff"] < 1e-5 < res["mcp_moved"], res
+    assert abs(res["mcp_reward"][0] - res["mcp_reward"][1]) < 1e-5
 
 
 def test_two_processes_match_one():

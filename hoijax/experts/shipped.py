@@ -276,7 +276,8 @@ def load_expert(path: Path) -> tuple[PolicyConfig | MCPConfig, dict, Normalizer,
 
     policy_sd = cast_floats(blob["policy"], np.float32)
     if "primitive_refs" in manifest:  # a composite that names its primitives' folders (export's primitive_dirs)
-        policy_sd["primitives"], policy_sd["primitive_norm"] = _referenced_primitives(path, manifest["primitive_refs"])
+        refs = manifest["primitive_refs"]
+        policy_sd["primitives"], policy_sd["primitive_norm"] = _referenced_primitives(path, refs)
     elif "primitive_norm" in blob:
         policy_sd["primitive_norm"] = blob["primitive_norm"]
     policy = serialization.from_state_dict(template, policy_sd)

@@ -420,8 +420,8 @@ def _grown_composer(s: PPOState, init: Path, primitives, stacked) -> tuple[dict,
         raise ValueError(f"{init}: its composer (hidden {list(icfg.hidden)}) differs from this run's")
     for i, (a, b) in enumerate(zip(jax.tree.leaves(stacked), jax.tree.leaves(ipol["primitives"]), strict=True)):
         if not np.array_equal(np.asarray(a[:n], np.float32), np.asarray(b, np.float32)):
-            raise ValueError(f"{init}: its {n} primitives are not the first {n} of {', '.join(map(str, primitives))} "
-                             f"(leaf {i} differs)")
+            raise ValueError(f"{init}: its {n} primitives are not the first {n} of "
+                             f"{', '.join(map(str, primitives))} (leaf {i} differs)")
     mu = ipol["composer"]["mu"]
     comp = {**ipol["composer"], "mu": {
         "kernel": jp.concatenate([jp.asarray(mu["kernel"]), jp.zeros((mu["kernel"].shape[0], m - n))], 1),
