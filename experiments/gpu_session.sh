@@ -26,7 +26,7 @@
 #
 # FULL_ARGS adds (or, given later, overrides) train_expert.py options of the full-body run; FULL_CLIPS picks its
 # corpus clips (name parts). The run starts from the shipped expert_full_body: since session 47 a composite, whose
-# composer then trains on. A new primitive (PHC's progressive step) starts from another with
+# composer then trains on (with COMPOSER_ARGS, below). A new primitive (PHC's progressive step) starts from another with
 # FULL_ARGS="--init-from data/checkpoints/expert_full_body_primitive1" and FULL_CLIPS the clips the composite fails.
 # FULL_PRIMITIVES (comma-separated shipped checkpoints, e.g. "data/checkpoints/expert_full_body_primitive0,
 # data/checkpoints/expert_full_body_primitive1") makes it a new PHC+ composite instead: those primitives frozen, PPO
@@ -184,7 +184,14 @@ full_init() {  # a new full-body run goes on from the shipped MJX-trained expert
 }
 
 composite() {  # FULL_PRIMITIVES: the composer's options (docs/EXPERTS.md, session 46)
-  [ -n "${FULL_PRIMITIVES:-}" ] && echo "--primitives $FULL_PRIMITIVES --hidden 512,256 ${COMPOSER_ARGS:---lr 2e-5 --kl-threshold 0.01}"
+  local composer=${COMPOSER_ARGS:---lr 2e-5 --kl-threshold 0.01}
+  if [ -n "${FULL_PRIMITIVES:-}" ]; then echo "--primitives $FULL_PRIMITIVES --hidden 512,256 $composer"; return 0; fi
+  # a run that goes on from a shipped composite (expert_full_body since session 47) trains its composer: the
+  # composer's learning rate and KL threshold, not the plain expert's; a FULL_ARGS --init-from picks its own
+  case " ${FULL_ARGS:-} " in *" --init-from "*) return 0 ;; esac
+  local init; init=$(full_init); init=${init#--init-from }
+  [ -n "$init" ] && grep -q '"num_primitives"' "$init/manifest.json" 2>/dev/null && echo "$composer"
+  return 0
 }
 
 warp_physics() {  # MuJoCo Warp where its pieces were carried (session 29: full body 157k env steps/s on an H100, 3x MJX);

@@ -280,3 +280,15 @@ def test_full_primitives_makes_the_full_body_run_a_composite(tmp_path):
                             "--kl-threshold", "0.01"]
     assert cmd[-2:] == ["--keep-every", "300"]
     assert "--primitives" not in plan() and plan()[plan().index("--hidden") + 1] == "512,512,256"
+    # from a shipped composite (expert_full_body since session 47) the composer's rate and KL threshold come last;
+    # a FULL_ARGS --init-from (a new primitive, from another) keeps the plain expert's
+    ship = tmp_path / "data" / "checkpoints" / "expert_full_body"
+    ship.mkdir(parents=True)
+    (ship / "manifest.json").write_text('{"policy": {"num_primitives": 2}}')
+    cmd = plan()
+    assert cmd[cmd.index("--init-from") + 1] == "data/checkpoints/expert_full_body"
+    assert cmd[-4:] == ["--lr", "2e-5", "--kl-threshold", "0.01"]
+    cmd = plan(FULL_ARGS="--init-from data/checkpoints/expert_full_body_primitive1")
+    assert cmd[-2:] == ["--init-from", "data/checkpoints/expert_full_body_primitive1"] and "2e-5" not in cmd
+    (ship / "manifest.json").write_text('{"policy": {"hidden": [512, 512, 256]}}')
+    assert "2e-5" not in plan()
