@@ -98,7 +98,7 @@ gpu-wheels:
 	  -d .whl $(GPU_WHEELS)
 	$(PY) experiments/slim_wheels.py .whl
 	# MuJoCo's wheel (8 MB) in a call of its own: the tracked tree (55 MB since session 47) and all the
-	# wheels (12 MB) pass the 64 MiB a call may carry
+	# wheels (15 MB) pass the 64 MiB a call may carry
 	mkdir -p .whl_mujoco && mv .whl/mujoco-[0-9]*.whl .whl_mujoco/
 
 # MuJoCo Warp for the GPU (EnvConfig.impl = "warp"): warp-lang without its CPU compiler, examples and tests,

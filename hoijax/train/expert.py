@@ -445,8 +445,8 @@ def _start_config(cfg: ExpertRunConfig, run_dir: Path, init: Path | None, log=pr
         fits = value is not None and tuple(value[0]) == tuple(cfg.ppo.value_hidden)
         # a new composite's counters start at 0 (init_composite); otherwise the run goes on from init's count
         # (a grown one's go on from the composite it grew from)
-        grows = not cfg.primitives or is_composite(init)
-        start = json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"] if grows else 0
+        goes_on = not cfg.primitives or is_composite(init)
+        start = json.loads((Path(init) / "manifest.json").read_text())["ppo_updates"] if goes_on else 0
         frozen = 0 if fits and not cfg.refit_value else start + cfg.value_warmup
         if frozen:
             log(f"[expert] the policy is held until update {frozen} while "
