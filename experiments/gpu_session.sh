@@ -58,7 +58,7 @@ export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache}
 PIECES=${HOIJAX_PIECES:-/tmp}
 mkdir -p "$PIECES"
 JAX_CACHE=${HOIJAX_JAX_CACHE:-data/cache/jax}
-CACHE_PIECE=${CACHE_PIECE:-14000000}
+CACHE_PIECE=${CACHE_PIECE:-7000000}  # bytes per compile-cache piece: 7 MB beside the 55-MB tree (session 47)
 
 elapsed() { echo $(( $(date +%s) - T0 )); }
 
