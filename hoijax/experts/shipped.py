@@ -206,11 +206,19 @@ def primitive_refs(policy_sd: dict, prim_norm: dict | None, pcfg, dirs: list[Pat
     return refs
 
 
+def stack_primitives(loaded: list[tuple]) -> tuple[dict, Normalizer]:
+    """(MLP params, normaliser) of shipped primitives (`load_expert` results) stacked on a leading (P,) axis, as
+    an MCP composite holds them (float32; each primitive keeps its own normaliser)."""
+    from hoijax.experts.policy import stack_normalizers
+
+    mlp = jax.tree.map(lambda *xs: np.stack([np.asarray(x, np.float32) for x in xs]),
+                       *[got[1]["mlp"] for got in loaded])
+    return mlp, stack_normalizers([got[2] for got in loaded])
+
+
 def _referenced_primitives(path: Path, refs: list[dict]) -> tuple[dict, dict]:
     """(primitives' stacked MLP params, their stacked normaliser) as state dicts, from the folders a composite
     names (`primitive_refs`), each checked against its recorded sha256."""
-    from hoijax.experts.policy import stack_normalizers
-
     loaded = []
     for r in refs:
         d = (path / r["path"]).resolve()
@@ -219,9 +227,8 @@ def _referenced_primitives(path: Path, refs: list[dict]) -> tuple[dict, dict]:
         if _sha256(d / "policy.msgpack") != r["sha256"]:
             raise ValueError(f"{path}: its primitive {d} differs from the one it was trained with (sha256)")
         loaded.append(load_expert(d))
-    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x, np.float32) for x in xs]),
-                           *[serialization.to_state_dict(got[1]["mlp"]) for got in loaded])
-    return stacked, serialization.to_state_dict(stack_normalizers([got[2] for got in loaded]))
+    mlp, norm = stack_primitives(loaded)
+    return serialization.to_state_dict(mlp), serialization.to_state_dict(norm)
 
 
 def _value_template(value_hidden, obs_size: int) -> dict:

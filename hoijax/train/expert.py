@@ -370,11 +370,10 @@ def init_composite(s: PPOState, primitives, init: Path | None, value_hidden: tup
     True). The counters start at 0: the composer is a new policy (the primitives' own are in the run's meta).
     An `init` that is itself a composite over the first of `primitives` is grown instead (`_grown_composer`):
     its composer, normaliser and counters go on, and each added primitive starts at weight 0."""
-    from hoijax.experts.policy import stack_normalizers
-    from hoijax.experts.shipped import load_expert, load_value
+    from hoijax.experts.shipped import load_expert, load_value, stack_primitives
 
     loaded = [load_expert(Path(p)) for p in primitives]
-    stacked = jax.tree.map(lambda *xs: jp.stack([jp.asarray(x) for x in xs]), *[got[1]["mlp"] for got in loaded])
+    stacked, prim_norm = stack_primitives(loaded)
     like = lambda template, tree: jax.tree.map(lambda t, x: jp.asarray(x, t.dtype), template, tree)  # noqa: E731
     if is_composite(init):
         comp, norm, counters = _grown_composer(s, Path(init), primitives, stacked)
@@ -387,7 +386,7 @@ def init_composite(s: PPOState, primitives, init: Path | None, value_hidden: tup
         norm, how = loaded[lead][2], f"led by {primitives[lead]}"
     policy = {**s.policy, "composer": like(s.policy["composer"], comp),
               "primitives": like(s.policy["primitives"], stacked),
-              "primitive_norm": like(s.policy["primitive_norm"], stack_normalizers([got[2] for got in loaded]))}
+              "primitive_norm": like(s.policy["primitive_norm"], prim_norm)}
     s = s.replace(policy=policy, norm=like(s.norm, norm))
     value = load_value(init) if init is not None else None
     fits = value is not None and tuple(value[0]) == tuple(value_hidden)
