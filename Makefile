@@ -104,9 +104,8 @@ gpu-wheels:
 # MuJoCo Warp for the GPU (EnvConfig.impl = "warp"): warp-lang without its CPU compiler, examples and tests,
 # xz-packed (83 MB) and split in pieces of WARP_PIECE bytes: a call carries at most 64 MiB, the tracked tree included
 # (47 MiB since session 34 shipped a second HOI expert; 55 MB since session 47's composite, hence 12 pieces of
-# 7 MB, room for a few more MB of checkpoints). Each call carries one
-# .devcarry/warp_partN (`gpu_session.sh warp-part`) on the same warm machine; the wheels come in a call of their own
-# (docs/BENCHMARKS.md).
+# 7 MB, room for a few more MB of checkpoints). With the checkpoints set aside (experiments/checkpoints_aside.sh,
+# session 48) two `gpu_session.sh warp-part` calls carry all twelve pieces, the compile caches and the wheels (README).
 WARP_VERSION = 1.18.0
 WARP_PIECE ?= 7000000
 gpu-warp:

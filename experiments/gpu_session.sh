@@ -8,9 +8,13 @@
 #
 #   bash experiments/gpu_session.sh bench [ENV_SECS PLAN_SECS]  # the benchmarks alone; ENV_SECS per variant
 #   [VARIANTS=... BATCHES=... PRECISIONS=... IMPLS=...] bash experiments/gpu_session.sh bench-env SECS  # env benchmark
-#   bash experiments/gpu_session.sh warp-part              # keep the carried piece of MuJoCo Warp (make gpu-warp):
-#                                                          # one call per .devcarry/warp_partN, then one with
-#                                                          # .whl_mujoco and one with .whl (the tree is 55 MB)
+#   bash experiments/gpu_session.sh warp-part              # keep the carried pieces of MuJoCo Warp (make gpu-warp),
+#                                                          # compile caches and wheels until all have come. With the
+#                                                          # checkpoints set aside (checkpoints_aside.sh out) the tree
+#                                                          # is 1.4 MB and two calls carry them all: warp_part1..8, then
+#                                                          # warp_part9..12 + cache_part1,2 + .whl_mujoco + .whl; put
+#                                                          # the checkpoints back before `start`. (With them in, the
+#                                                          # tree is 55 MB: one piece a call, sixteen calls.)
 #   bash experiments/gpu_session.sh caches-out             # the compile caches (JAX's, Warp's kernels) into $OUT
 #   bash experiments/gpu_session.sh caches-in DIR          # on the dev machine: DIR's cache pieces -> .devcarry/cache_partN
 #   [RUNS=...] bash experiments/gpu_session.sh start SECS  # install, launch trainers, pack at SECS
