@@ -292,3 +292,35 @@ def test_full_primitives_makes_the_full_body_run_a_composite(tmp_path):
     assert cmd[-2:] == ["--init-from", "data/checkpoints/expert_full_body_primitive1"] and "2e-5" not in cmd
     (ship / "manifest.json").write_text('{"policy": {"hidden": [512, 512, 256]}}')
     assert "2e-5" not in plan()
+
+
+def test_checkpoints_aside_moves_them_out_of_the_carried_tree_and_back_unchanged(tmp_path):
+    """checkpoints_aside.sh out: the tracked tree a device call carries loses the checkpoints; back: they return
+    byte for byte; neither step overwrites anything."""
+    repo = tmp_path / "repo"
+    (repo / "experiments").mkdir(parents=True)
+    shutil.copy(SCRIPT.parent / "checkpoints_aside.sh", repo / "experiments")
+    ck = repo / "data" / "checkpoints" / "expert"
+    ck.mkdir(parents=True)
+    weights = os.urandom(50_000)
+    (ck / "policy.msgpack").write_bytes(weights)
+    git = lambda *a: subprocess.run(["git", "-C", str(repo), *a], capture_output=True, text=True, check=True)
+    git("init", "-q")
+    git("add", "-A")
+    aside = tmp_path / "aside"
+    run = lambda *a: subprocess.run(["bash", str(repo / "experiments" / "checkpoints_aside.sh"), *a],
+                                    capture_output=True, text=True, env={**os.environ, "HOIJAX_ASIDE": str(aside)})
+    r = run("out")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert not (repo / "data" / "checkpoints").exists() and (aside / "expert" / "policy.msgpack").exists()
+    assert "aside:" in run("status").stdout
+    assert run("out").returncode == 1  # nothing left to move, and the aside copy is not touched
+    (repo / "data" / "checkpoints").mkdir()
+    r = run("back")
+    assert r.returncode == 1 and "not overwriting" in r.stdout
+    (repo / "data" / "checkpoints").rmdir()
+    r = run("back")
+    assert r.returncode == 0 and "unchanged" in r.stdout, r.stdout + r.stderr
+    assert (ck / "policy.msgpack").read_bytes() == weights and not aside.exists()
+    assert run("back").returncode == 1
+    assert run("sideways").returncode == 2
