@@ -9,12 +9,12 @@
 #   bash experiments/gpu_session.sh bench [ENV_SECS PLAN_SECS]  # the benchmarks alone; ENV_SECS per variant
 #   [VARIANTS=... BATCHES=... PRECISIONS=... IMPLS=...] bash experiments/gpu_session.sh bench-env SECS  # env benchmark
 #   bash experiments/gpu_session.sh warp-part              # keep the carried pieces of MuJoCo Warp (make gpu-warp),
-#                                                          # compile caches and wheels until all have come. With the
-#                                                          # checkpoints set aside (checkpoints_aside.sh out) the tree
-#                                                          # is 1.4 MB and two calls carry them all: warp_part1..8, then
-#                                                          # warp_part9..12 + cache_part1,2 + .whl_mujoco + .whl; put
-#                                                          # the checkpoints back before `start`. (With them in, the
-#                                                          # tree is 55 MB: one piece a call, sixteen calls.)
+#                                                          # compile caches, wheels and resume points until all have
+#                                                          # come. With the checkpoints set aside (checkpoints_aside.sh
+#                                                          # out) the tree is 1.4 MB and two calls carry them all
+#                                                          # (carry_plan.py prints each call's carry list); put the
+#                                                          # checkpoints back before `start`. (With them in, the tree
+#                                                          # is 55 MB: one piece a call, sixteen calls.)
 #   bash experiments/gpu_session.sh caches-out             # the compile caches (JAX's, Warp's kernels) into $OUT
 #   bash experiments/gpu_session.sh caches-in DIR          # on the dev machine: DIR's cache pieces -> .devcarry/cache_partN
 #   [RUNS=...] bash experiments/gpu_session.sh start SECS  # install, launch trainers, pack at SECS
@@ -170,10 +170,14 @@ stop_and_pack() {  # SECS RUN...
   pack "$@"
 }
 
-seed() {  # RUN: start from .devcarry/resume/RUN when the device holds no checkpoint of its own
-  if [ -e ".devcarry/resume/$1/weights.index.json" ] && [ ! -e "$R/$1/weights.index.json" ]; then
-    mkdir -p "$R/$1" && cp -p ".devcarry/resume/$1"/* "$R/$1"/ && echo "$1: resumes from .devcarry/resume/$1"
-  fi
+seed() {  # RUN: start from .devcarry/resume/RUN (carried now, or by a setup call: warp_part keeps it) when the
+  # device holds no checkpoint of its own
+  local src
+  for src in ".devcarry/resume/$1" "$PIECES/resume/$1"; do
+    if [ -e "$src/weights.index.json" ] && [ ! -e "$R/$1/weights.index.json" ]; then
+      mkdir -p "$R/$1" && cp -p "$src"/* "$R/$1"/ && echo "$1: resumes from $src"
+    fi
+  done
 }
 
 RUNS=${RUNS:-hoi_largetable expert_full}
@@ -280,9 +284,13 @@ install() {
   return 0
 }
 
-warp_part() {  # keep a carried piece of MuJoCo Warp (make gpu-warp) outside the synced tree until the others come
+warp_part() {  # keep a carried piece of MuJoCo Warp (make gpu-warp) outside the synced tree until the others come;
+  # a resume point carried in a setup call (carry_plan.py puts it there) is kept too, for `seed` at `start`
   mkdir -p "$PIECES/warp_parts"
   for d in .devcarry/warp_part*; do [ -d "$d" ] && cp -p "$d"/* "$PIECES/warp_parts"/; done
+  for d in .devcarry/resume/*/; do [ -e "$d/weights.index.json" ] || continue
+    rm -rf "$PIECES/resume/$(basename "$d")"; mkdir -p "$PIECES/resume" && cp -rp "$d" "$PIECES/resume/"
+    echo "kept $d for start"; done
   ls -la "$PIECES/warp_parts"
 }
 

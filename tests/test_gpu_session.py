@@ -324,3 +324,23 @@ def test_checkpoints_aside_moves_them_out_of_the_carried_tree_and_back_unchanged
     assert (ck / "policy.msgpack").read_bytes() == weights and not aside.exists()
     assert run("back").returncode == 1
     assert run("sideways").returncode == 2
+
+
+def test_a_resume_point_carried_in_a_setup_call_seeds_the_run_at_start(tmp_path):
+    """carry_plan.py may put .devcarry/resume/<run> in a setup call: warp-part keeps it outside the synced tree,
+    and a later `start`, whose tree no longer holds it, still begins the run from it."""
+    device = tmp_path / "device_tree"
+    _wheel(device / ".whl_mujoco", "mujoco", "3.17.0")
+    _wheel(device / ".whl", "brax", "0.14.2")
+    resume = device / ".devcarry" / "resume" / "expert_full"
+    resume.mkdir(parents=True)
+    (resume / "weights.index.json").write_text('{"shards": ["weights.g7-0.msgpack"], "generation": 7, "meta": {}}')
+    (resume / "weights.g7-0.msgpack").write_bytes(os.urandom(3000))
+    r = _script(device, tmp_path, "warp-part")
+    assert r.returncode == 0 and "for start" in r.stdout, r.stdout + r.stderr
+    saved = (resume / "weights.g7-0.msgpack").read_bytes()
+    shutil.rmtree(device / ".devcarry")
+    assert not (tmp_path / "runs" / "expert_full").exists()
+    r = _script(device, tmp_path, "start", "0", RUNS="expert_full")
+    assert "resumes from" in r.stdout, r.stdout + r.stderr
+    assert (tmp_path / "runs" / "expert_full" / "weights.g7-0.msgpack").read_bytes() == saved
