@@ -16,7 +16,7 @@
 #                                                          # checkpoints back before `start`. (With them in, the tree
 #                                                          # is 55 MB: one piece a call, sixteen calls.)
 #   bash experiments/gpu_session.sh caches-out             # the compile caches (JAX's, Warp's kernels) into $OUT
-#   bash experiments/gpu_session.sh caches-in DIR          # on the dev machine: DIR's cache pieces -> .devcarry/cache_partN
+#   bash experiments/gpu_session.sh caches-in DIR          # on the dev machine: DIR's cache pieces -> .devcarry/cache_part1
 #   [RUNS=...] bash experiments/gpu_session.sh start SECS  # install, launch trainers, pack at SECS
 #   [RUNS=...] bash experiments/gpu_session.sh plan        # print the trainer commands `start` would launch
 #   [RUNS=...] bash experiments/gpu_session.sh all SECS    # start, then stop + pack everything at SECS
@@ -296,8 +296,8 @@ warp_part() {  # keep a carried piece of MuJoCo Warp (make gpu-warp) outside the
 
 # The compile caches. The first trainer on a fresh machine spends most of its setup building Warp's kernels
 # (session 37: first reset 191 s of a 206-s setup on an H200; a second process loads them in 9-22 s,
-# docs/BENCHMARKS.md). `caches-out` brings both caches back as xz pieces; `caches-in` files them as
-# .devcarry/cache_partN, and a later session carries those like the Warp pieces (`warp-part` keeps either
+# docs/BENCHMARKS.md). `caches-out` brings both caches back as xz pieces; `caches-in` files them in
+# .devcarry/cache_part1, and a later session carries that like the Warp pieces (`warp-part` keeps either
 # kind) and `install` unpacks them before any trainer starts. Warp's cache is keyed by kernel source and
 # GPU architecture (H100 and H200 are both sm_90); JAX's by program, backend and flags, so after a code change
 # its entries just miss.
@@ -345,18 +345,18 @@ caches_too() {  # CACHES=1: after packing, the compile caches too (session 43: n
   caches_out || echo "compile caches not brought back"
 }
 
-caches_in() {  # DIR (a call's files_at): its cache pieces -> .devcarry/cache_partN, one piece each, replacing old ones
+caches_in() {  # DIR (a call's files_at): its cache pieces -> .devcarry/cache_part1, replacing old ones; one folder,
+  # since a call names at most 8 paths and the pieces (about 10 MB) fit one call beside the set-aside tree
   local src=$1 i=1
   ls "$src"/caches.part.a* >/dev/null 2>&1 && [ -e "$src/caches.sha256" ] \
     || { echo "caches-in: no caches.part.* and caches.sha256 in '$src'"; return 1; }
   (cat "$src"/caches.part.a* | sha256sum | cut -d' ' -f1 | grep -qx "$(cut -d' ' -f1 "$src/caches.sha256")") \
     || { echo "caches-in: the pieces in '$src' do not match caches.sha256"; return 1; }
   rm -rf .devcarry/cache_part*
-  for f in "$src"/caches.part.a*; do
-    mkdir -p ".devcarry/cache_part$i" && cp "$f" "$src/caches.sha256" ".devcarry/cache_part$i/"
-    [ -e "$src/caches.txt" ] && cp "$src/caches.txt" ".devcarry/cache_part$i/"; i=$((i + 1))
-  done
-  echo "caches-in: $((i - 1)) piece(s) in .devcarry/cache_part1..$((i - 1))"
+  mkdir -p .devcarry/cache_part1 && cp "$src/caches.sha256" .devcarry/cache_part1/
+  [ -e "$src/caches.txt" ] && cp "$src/caches.txt" .devcarry/cache_part1/
+  for f in "$src"/caches.part.a*; do cp "$f" .devcarry/cache_part1/; i=$((i + 1)); done
+  echo "caches-in: $((i - 1)) piece(s) in .devcarry/cache_part1"
 }
 
 install_warp() {  # all pieces present (this call's and earlier calls' on the same machine): unpack into $SITE
@@ -394,7 +394,7 @@ warp-part)  # a call that carries one piece of MuJoCo Warp (.devcarry/warp_partN
   warp_part; install_caches quiet; if stash_wheels; then install; fi ;;
 caches-out)  # after training: the compile caches into $OUT, for a later session to carry
   caches_out ;;
-caches-in)  # on the dev machine: DIR's pieces (a caches-out call's files) -> .devcarry/cache_partN
+caches-in)  # on the dev machine: DIR's pieces (a caches-out call's files) -> .devcarry/cache_part1
   caches_in "${2:?caches-in DIR}" ;;
 bench-env)  # the env benchmark alone: SECS per variant
   bench_env "${2:-200}" ;;

@@ -166,8 +166,8 @@ def test_the_wheels_come_in_two_calls_and_install_once_both_have_come(tmp_path):
 
 
 def test_compile_caches_come_back_in_pieces_and_install_once_all_have_come(tmp_path):
-    """caches-out on one machine, caches-in here, one piece per warp-part call on a fresh one: the caches
-    appear only when the last piece has come, byte for byte."""
+    """caches-out on one machine, caches-in here (one folder), one piece per warp-part call on a fresh one: the
+    caches appear only when the last piece has come, byte for byte."""
     made = tmp_path / "made"
     files = {"jaxcache/jit_step-abc": os.urandom(9000), "warpcache/wp_kernels_1/k.cubin": os.urandom(5000)}
     for rel, data in files.items():
@@ -180,13 +180,17 @@ def test_compile_caches_come_back_in_pieces_and_install_once_all_have_come(tmp_p
     here = tmp_path / "here"
     r = _script(here, tmp_path, "caches-in", str(tmp_path / "out"))
     assert r.returncode == 0, r.stdout + r.stderr
-    parts = sorted((here / ".devcarry").glob("cache_part*"))
-    assert len(parts) == len(list((tmp_path / "out").glob("caches.part.*")))
+    assert [p.name for p in (here / ".devcarry").glob("cache_part*")] == ["cache_part1"]  # one path to carry
+    folder = here / ".devcarry" / "cache_part1"
+    parts = sorted(folder.glob("caches.part.*"))
+    assert [p.name for p in parts] == sorted(p.name for p in (tmp_path / "out").glob("caches.part.*"))
 
     device = tmp_path / "device_tree"
-    for i, part in enumerate(parts):  # each call's tree holds one piece
+    for i, part in enumerate(parts):  # a full tree leaves room for one piece a call: the pieces may come apart
         shutil.rmtree(device / ".devcarry", ignore_errors=True)
-        shutil.copytree(part, device / ".devcarry" / part.name)
+        (device / ".devcarry" / "cache_part1").mkdir(parents=True)
+        for f in (part, folder / "caches.sha256"):
+            shutil.copy(f, device / ".devcarry" / "cache_part1")
         assert not (device / "warpcache").exists()  # nothing unpacked before the last piece
         r = _script(device, tmp_path, "warp-part")
         assert r.returncode == 0, r.stdout + r.stderr
