@@ -170,6 +170,14 @@ stop_and_pack() {  # SECS RUN...
   pack "$@"
 }
 
+checkpoints_here() {  # a run that does not resume starts from shipped checkpoints: refuse a tree whose checkpoints
+  # are still set aside (checkpoints_aside.sh) rather than launch a trainer that dies after the call
+  [ -d data/checkpoints ] && return 0
+  for run in $RUNS; do [ -e "$R/$run/weights.index.json" ] || [ "$run" = planner ] || {
+    echo "$run: no data/checkpoints in this call's tree to start from (bash experiments/checkpoints_aside.sh back)"
+    exit 1; }; done
+}
+
 seed() {  # RUN: start from .devcarry/resume/RUN (carried now, or by a setup call: warp_part keeps it) when the
   # device holds no checkpoint of its own
   local src
@@ -219,6 +227,7 @@ hoi_init() {  # OBJECT: a new HOI run goes on from the shipped expert of that ob
 start() {
   [ "${BENCH:-0}" = 1 ] && bench 200 75 || install
   for run in $RUNS; do seed "$run"; done
+  checkpoints_here
   # full body: goes on from the CPU expert (its widths) on the paper's styles plus OMOMO largetable body motion, at
   # the CPU run's rate and a KL threshold between the CPU's per-update 0.009 and the HOI run's 0.2 (session 27:
   # 81 updates on an H200, 53k env steps/s, docs/EXPERTS.md); a carried .devcarry/resume/expert_full resumes it.
@@ -403,7 +412,7 @@ bench)  # the benchmarks alone (a call with little device time left)
 start)
   check_secs "${2:-}"; start; sleep_until "$2"; pack $RUNS ;;
 plan)  # the trainer commands `start` would launch for these RUNS and *_ARGS; nothing is installed or launched
-  install() { :; }; bench() { :; }; bench_env() { :; }; seed() { :; }
+  install() { :; }; bench() { :; }; bench_env() { :; }; seed() { :; }; checkpoints_here() { :; }
   launch() { local name=$1; shift; echo "$name: $*"; }
   start ;;
 all)  # one call: train, and stop + pack everything at SECS

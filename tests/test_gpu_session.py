@@ -348,3 +348,17 @@ def test_a_resume_point_carried_in_a_setup_call_seeds_the_run_at_start(tmp_path)
     r = _script(device, tmp_path, "start", "0", RUNS="expert_full")
     assert "resumes from" in r.stdout, r.stdout + r.stderr
     assert (tmp_path / "runs" / "expert_full" / "weights.g7-0.msgpack").read_bytes() == saved
+
+
+def test_start_refuses_a_fresh_run_while_the_checkpoints_are_set_aside(tmp_path):
+    """A run that does not resume starts from data/checkpoints: a `start` call whose tree lacks them (left aside
+    after the setup calls) says so at once instead of launching a trainer that dies unseen."""
+    device = tmp_path / "device_tree"
+    _wheel(device / ".whl_mujoco", "mujoco", "3.17.0")
+    _wheel(device / ".whl", "brax", "0.14.2")
+    r = _script(device, tmp_path, "start", "0", RUNS="expert_full")
+    assert r.returncode == 1 and "checkpoints_aside.sh back" in r.stdout, r.stdout + r.stderr
+    assert "launched" not in r.stdout
+    (device / "data" / "checkpoints").mkdir(parents=True)
+    r = _script(device, tmp_path, "start", "0", RUNS="expert_full")
+    assert "checkpoints_aside.sh back" not in r.stdout
