@@ -244,8 +244,8 @@ def _eval_expert(args) -> int:
     from hoijax.assets.scene import SceneConfig, build_model
     from hoijax.body.skeleton import fitted_skeleton
     from hoijax.eval.imitation import (
+        FULL_BODY_RULES,
         HOI_RULE,
-        PHC_RULE,
         ClipResult,
         evaluate_clip,
         pd_tracking,
@@ -261,6 +261,9 @@ def _eval_expert(args) -> int:
     obj = args.object or next((c.object_name for c in clips if c.object_name), None)
     if args.expert == "hoi" and obj is None:
         raise ValueError("--expert hoi needs clips with an object (or --object)")
+    if args.rule != "phc" and (args.expert == "hoi" or obj is not None):
+        raise ValueError(f"--rule {args.rule} judges body-only play; clips with an object use the HOI rule")
+    body_rule = FULL_BODY_RULES[args.rule]
     policy, action = None, "absolute"
     if args.expert != "pd":
         from hoijax.experts.shipped import default_checkpoint, load_expert
@@ -289,8 +292,9 @@ def _eval_expert(args) -> int:
         if args.expert == "pd" and args.backend == "c" and obj is None:
             scene = dataclasses.replace(SceneConfig(), humanoid=HumanoidConfig(hands=args.hands))
             m = build_model(None, scene)
-            return lambda clips, traces: ([evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps, trace=t)
-                                           for c, t in zip(clips, traces, strict=True)], PHC_RULE)
+            return lambda clips, traces: ([evaluate_clip(m, c, offsets, pd_tracking, scene.n_substeps,
+                                                         rule=body_rule, trace=t)
+                                           for c, t in zip(clips, traces, strict=True)], body_rule)
         from hoijax.data.library import build_library
         from hoijax.eval.imitation import evaluate_mjx, mjx_pd_act, mjx_policy_act, policy_controller
         from hoijax.train.expert import make_env, make_hoi_env
@@ -304,7 +308,7 @@ def _eval_expert(args) -> int:
                 info["hands"] = "articulated"  # the HOI scene's
                 env = make_hoi_env(lib, obj, action, 0.0, None, *impl)
                 return env, HOI_RULE, np.asarray(env.object_points)
-            return make_env(lib, args.hands, action, 0.0, None, *impl), PHC_RULE, None
+            return make_env(lib, args.hands, action, 0.0, None, *impl), body_rule, None
 
         if batched:
             act = mjx_pd_act if policy is None else mjx_policy_act(pcfg, policy, norm)
@@ -325,7 +329,7 @@ def _eval_expert(args) -> int:
     plays = [play([lift(c, dz) for c in base] if dz else base, traces if k == 0 else [None] * len(base))
              for k, dz in enumerate(lifts)]
     (results, rule), clips = plays[0], base
-    info["rule"] = "intermimic+object" if rule is HOI_RULE else "phc"
+    info["rule"] = "intermimic+object" if rule is HOI_RULE else args.rule
     if args.trace:
         _write_trace(Path(args.trace), [(c.name, t) for c, t in zip(clips, traces, strict=True)])
     rows = []
@@ -449,6 +453,10 @@ def main(argv: list[str] | None = None) -> int:
                          "success rate's spread under sub-millimetre changes (headline and --trace: the first)")
     ev.add_argument("--repeat-lift", type=float, default=1e-4, metavar="M",
                     help="the extra lift of each --repeats repeat (default 1e-4 m: 0.1 mm)")
+    ev.add_argument("--rule", default="phc", choices=["phc", "uhc"],
+                    help="body-only success: phc (default, issue 5's): no tracked body ever more than 0.25 m from "
+                         "the reference (PHC's termination); uhc: the mean body error never over 0.5 m (the "
+                         "criterion UHC's and PHC's papers report)")
     ev.add_argument("--json", action="store_true")
     ev.add_argument("--trace", default=None, metavar="FILE.jsonl",
                     help="with --backend c: write one JSON line per control step of every clip (body errors, the "

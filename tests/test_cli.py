@@ -83,6 +83,11 @@ def test_eval_expert_takes_clips_from_a_pack(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["reference_lift"] == 0.3 and not out["per_clip"][0]["success"]
     assert out["per_clip"][0]["duration_s"] < 0.5
+    # judged by UHC's rule instead (mean body error over 0.5 m), the same 0.3 m drop is no failure
+    assert main(["eval-expert", "--pack", str(pack), "--clips", "stand", "--reference-lift", "0.3",
+                 "--rule", "uhc", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rule"] == "uhc" and out["per_clip"][0]["success"] and out["mpjpe_mm"] > 250.0
 
 
 

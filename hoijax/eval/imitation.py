@@ -89,7 +89,9 @@ class SuccessRule:
 
 
 PHC_RULE = SuccessRule()
+UHC_RULE = SuccessRule("mean", 0.5)  # the success criterion UHC's and PHC's papers report (mean body error)
 HOI_RULE = SuccessRule("mean", 0.5, 0.3, 0.3)
+FULL_BODY_RULES = {"phc": PHC_RULE, "uhc": UHC_RULE}  # eval-expert --rule
 
 
 def _object_joint(m: mujoco.MjModel):
