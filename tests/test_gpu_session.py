@@ -319,15 +319,46 @@ def test_checkpoints_aside_moves_them_out_of_the_carried_tree_and_back_unchanged
     assert not (repo / "data" / "checkpoints").exists() and (aside / "expert" / "policy.msgpack").exists()
     assert "aside:" in run("status").stdout
     assert run("out").returncode == 1  # nothing left to move, and the aside copy is not touched
-    (repo / "data" / "checkpoints").mkdir()
+    ck.mkdir(parents=True)  # e.g. restored by git meanwhile: the aside copy does not overwrite it
     r = run("back")
-    assert r.returncode == 1 and "not overwriting" in r.stdout
+    assert r.returncode == 1 and "not overwriting" in r.stdout and (aside / "expert" / "policy.msgpack").exists()
+    ck.rmdir()
     (repo / "data" / "checkpoints").rmdir()
     r = run("back")
     assert r.returncode == 0 and "unchanged" in r.stdout, r.stdout + r.stderr
     assert (ck / "policy.msgpack").read_bytes() == weights and not aside.exists()
     assert run("back").returncode == 1
     assert run("sideways").returncode == 2
+
+
+def test_checkpoints_aside_keeps_the_named_folders_in_place(tmp_path):
+    """checkpoints_aside.sh out NAME...: only the other folders leave the tree; back merges them in again."""
+    repo = tmp_path / "repo"
+    (repo / "experiments").mkdir(parents=True)
+    shutil.copy(SCRIPT.parent / "checkpoints_aside.sh", repo / "experiments")
+    root = repo / "data" / "checkpoints"
+    blobs = {n: os.urandom(1000 + i) for i, n in enumerate(["expert_full_body", "expert_full_body_primitive0",
+                                                            "expert_hoi_largetable", "planner"])}
+    for n, b in blobs.items():
+        (root / n).mkdir(parents=True)
+        (root / n / "policy.msgpack").write_bytes(b)
+    git = lambda *a: subprocess.run(["git", "-C", str(repo), *a], capture_output=True, text=True, check=True)
+    git("init", "-q")
+    git("add", "-A")
+    aside = tmp_path / "aside"
+    run = lambda *a: subprocess.run(["bash", str(repo / "experiments" / "checkpoints_aside.sh"), *a],
+                                    capture_output=True, text=True, env={**os.environ, "HOIJAX_ASIDE": str(aside)})
+    r = run("out", "expert_full_body", "expert_full_bod")
+    assert r.returncode == 2 and "no checkpoint folder 'expert_full_bod'" in r.stdout and not aside.exists()
+    r = run("out", "expert_full_body", "expert_full_body_primitive0")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert sorted(p.name for p in root.iterdir()) == ["expert_full_body", "expert_full_body_primitive0"]
+    assert sorted(p.name for p in aside.iterdir()) == ["expert_hoi_largetable", "planner"]
+    assert "partly aside: 2 folder(s)" in run("status").stdout
+    r = run("back")
+    assert r.returncode == 0 and "unchanged" in r.stdout, r.stdout + r.stderr
+    assert {n: (root / n / "policy.msgpack").read_bytes() for n in blobs} == blobs and not aside.exists()
+    assert "in place" in run("status").stdout
 
 
 def test_a_resume_point_carried_in_a_setup_call_seeds_the_run_at_start(tmp_path):
