@@ -7,7 +7,7 @@
 # caches and both wheel sets (eight paths a call). Put them back before the `start` call, which needs them.
 #
 # A `start` call needs only its runs' checkpoints: `out NAME...` keeps those folders in place and sets the rest aside
-# (a composite run on the full-body primitives carries 15 MB of checkpoints instead of 57 MB: session 49).
+# (a composite run on the full-body primitives carries 12 MB of checkpoints instead of 57 MB: session 49).
 #
 #   bash experiments/checkpoints_aside.sh out     # data/checkpoints -> $HOIJAX_ASIDE (default ../.hoijax_checkpoints_aside)
 #   bash experiments/checkpoints_aside.sh out expert_full_body expert_full_body_primitive0  # all but these aside

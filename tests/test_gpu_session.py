@@ -298,22 +298,29 @@ def test_full_primitives_makes_the_full_body_run_a_composite(tmp_path):
     assert "2e-5" not in plan()
 
 
-def test_checkpoints_aside_moves_them_out_of_the_carried_tree_and_back_unchanged(tmp_path):
-    """checkpoints_aside.sh out: the tracked tree a device call carries loses the checkpoints; back: they return
-    byte for byte; neither step overwrites anything."""
+def _aside_repo(tmp_path, folders: dict[str, bytes]):
+    """A git checkout holding data/checkpoints/<name>/policy.msgpack for each folder, with checkpoints_aside.sh;
+    returns (repo, the aside folder, run(*args) of the script)."""
     repo = tmp_path / "repo"
     (repo / "experiments").mkdir(parents=True)
     shutil.copy(SCRIPT.parent / "checkpoints_aside.sh", repo / "experiments")
-    ck = repo / "data" / "checkpoints" / "expert"
-    ck.mkdir(parents=True)
-    weights = os.urandom(50_000)
-    (ck / "policy.msgpack").write_bytes(weights)
-    git = lambda *a: subprocess.run(["git", "-C", str(repo), *a], capture_output=True, text=True, check=True)
-    git("init", "-q")
-    git("add", "-A")
+    for n, b in folders.items():
+        (repo / "data" / "checkpoints" / n).mkdir(parents=True)
+        (repo / "data" / "checkpoints" / n / "policy.msgpack").write_bytes(b)
+    for a in (["init", "-q"], ["add", "-A"]):
+        subprocess.run(["git", "-C", str(repo), *a], capture_output=True, text=True, check=True)
     aside = tmp_path / "aside"
-    run = lambda *a: subprocess.run(["bash", str(repo / "experiments" / "checkpoints_aside.sh"), *a],
+    run = lambda *a: subprocess.run(["bash", str(repo / "experiments" / "checkpoints_aside.sh"), *a],  # noqa: E731
                                     capture_output=True, text=True, env={**os.environ, "HOIJAX_ASIDE": str(aside)})
+    return repo, aside, run
+
+
+def test_checkpoints_aside_moves_them_out_of_the_carried_tree_and_back_unchanged(tmp_path):
+    """checkpoints_aside.sh out: the tracked tree a device call carries loses the checkpoints; back: they return
+    byte for byte; neither step overwrites anything."""
+    weights = os.urandom(50_000)
+    repo, aside, run = _aside_repo(tmp_path, {"expert": weights})
+    ck = repo / "data" / "checkpoints" / "expert"
     r = run("out")
     assert r.returncode == 0, r.stdout + r.stderr
     assert not (repo / "data" / "checkpoints").exists() and (aside / "expert" / "policy.msgpack").exists()
@@ -333,21 +340,10 @@ def test_checkpoints_aside_moves_them_out_of_the_carried_tree_and_back_unchanged
 
 def test_checkpoints_aside_keeps_the_named_folders_in_place(tmp_path):
     """checkpoints_aside.sh out NAME...: only the other folders leave the tree; back merges them in again."""
-    repo = tmp_path / "repo"
-    (repo / "experiments").mkdir(parents=True)
-    shutil.copy(SCRIPT.parent / "checkpoints_aside.sh", repo / "experiments")
-    root = repo / "data" / "checkpoints"
     blobs = {n: os.urandom(1000 + i) for i, n in enumerate(["expert_full_body", "expert_full_body_primitive0",
                                                             "expert_hoi_largetable", "planner"])}
-    for n, b in blobs.items():
-        (root / n).mkdir(parents=True)
-        (root / n / "policy.msgpack").write_bytes(b)
-    git = lambda *a: subprocess.run(["git", "-C", str(repo), *a], capture_output=True, text=True, check=True)
-    git("init", "-q")
-    git("add", "-A")
-    aside = tmp_path / "aside"
-    run = lambda *a: subprocess.run(["bash", str(repo / "experiments" / "checkpoints_aside.sh"), *a],
-                                    capture_output=True, text=True, env={**os.environ, "HOIJAX_ASIDE": str(aside)})
+    repo, aside, run = _aside_repo(tmp_path, blobs)
+    root = repo / "data" / "checkpoints"
     r = run("out", "expert_full_body", "expert_full_bod")
     assert r.returncode == 2 and "no checkpoint folder 'expert_full_bod'" in r.stdout and not aside.exists()
     r = run("out", "expert_full_body", "expert_full_body_primitive0")
